@@ -1,17 +1,24 @@
-"""The daemon end to end: simulated device -> pipeline -> pose stream -> client.
+"""The daemon end to end: device thread -> pipeline -> pose stream -> client.
 
-Runs the real `trackballd run` in a subprocess at 1 kHz and 8 kHz simulated
-input and reads with the real `PoseClient`. Latency is the client's receive
-time minus the reading's timestamp (both CLOCK_MONOTONIC, one machine). The
-peer is a bare relay: a producer thread writes 8-byte timestamps at the same
-rate into a blocking Unix socket, a relay subprocess forwards each to the
-receiver, which measures the same one-way latency. This VM stalls now and
-then, so the ratio is the number to compare.
+Runs the real `trackballd run` in a subprocess at 1 kHz and 8 kHz input and
+reads with the real `PoseClient`. Latency is the client's receive time minus
+the reading's timestamp (both CLOCK_MONOTONIC, one machine). Devices: the
+simulator stamping readings when its thread takes them (as the HID and serial
+backends stamp real hardware's, and as the peer's producer stamps), the
+simulator stamping its schedule (so its own sleep overshoot counts too), and a
+writer process on a real pty read by the real pyserial transport. The peer is
+a bare relay: a producer process writes 8-byte timestamps at the same rate
+into a blocking Unix datagram socket, a relay process forwards each to the
+receiver, which measures the same one-way latency. Dropped readings: what the
+writer wrote (or the simulator generated) minus what the daemon's pipeline
+took, from the daemon's own log. This VM stalls now and then, so the ratio is
+the number to compare.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import socket
 import statistics
 import struct
@@ -61,13 +68,32 @@ os.symlink(os.ttyname(slave), link)
 print("ready", flush=True)
 sys.stdin.readline()  # wait for the daemon to open the port
 period = 1.0 / rate
+n = int(rate * duration)
 t0 = time.monotonic()
-for i in range(int(rate * duration)):
+for i in range(n):
     delay = t0 + i * period - time.monotonic()
     if delay > 0:
         time.sleep(delay)
     os.write(master, b"3 0 1\n")
+print(n, flush=True)
+sys.stdin.readline()  # keep the pty open until the daemon has read it all
 """
+
+# The simulator's own timer: how late a 200 us sleep ends here, at the daemon's slack.
+_OVERSHOOT = r"""
+import statistics, sys, time
+from trackballd.daemon.service import tighten_timer_slack
+tighten_timer_slack()
+xs = []
+for _ in range(3000):
+    due = time.monotonic_ns() + 200_000
+    time.sleep((due - time.monotonic_ns()) / 1e9)
+    xs.append(time.monotonic_ns() - due)
+print(statistics.median(xs) / 1e3)
+"""
+
+_TOTALS = re.compile(r"dev: (\d+) readings in")
+_SKIPPED = re.compile(r"~(\d+) readings \(\d+ ms\) skipped")
 
 _RELAY = r"""
 import socket, sys
@@ -140,6 +166,20 @@ def bare_relay(rate_hz: int, duration_s: float) -> list[float]:
         return lat
 
 
+DEVICES = {
+    "sim": "simulated, read-stamped",
+    "sim-schedule": "simulated, schedule-stamped",
+    "pty": "serial pty (text)",
+}
+
+
+def sleep_overshoot_us() -> float:
+    out = subprocess.run(
+        [sys.executable, "-c", _OVERSHOOT], capture_output=True, text=True, check=True
+    )
+    return float(out.stdout)
+
+
 def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str, float]:
     from trackballd.stream.client import PoseClient
 
@@ -149,12 +189,13 @@ def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str
         script = os.path.join(d, "bench.toml")
         Path(script).write_text(_SCRIPT)
         tty = None
-        if device == "sim":
-            url = f"sim://script/{script}?rate={rate_hz}"
+        if device.startswith("sim"):
+            stamp = "schedule" if device == "sim-schedule" else "read"
+            url = f"sim://script/{script}?rate={rate_hz}&stamp={stamp}"
         else:
             link = os.path.join(d, "ttyTB")
             tty = subprocess.Popen(
-                [sys.executable, "-c", _PTY_TRACKBALL, str(rate_hz), str(duration_s + 3), link],
+                [sys.executable, "-c", _PTY_TRACKBALL, str(rate_hz), str(duration_s + 1.5), link],
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 text=True,
@@ -166,10 +207,14 @@ def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str
             f'[[devices]]\nurl = "{url}"\nid = "dev"\n[scene]\nsphere_radius = 1.0\n'
         )
         env = dict(os.environ, HOME=d, XDG_CONFIG_HOME=d)
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "trackballd", "-q", "run", "--config", cfg, "--socket", sock],
-            env=env,
-        )
+        log_path = os.path.join(d, "daemon.log")
+        with open(log_path, "w") as log_file:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "trackballd", "run", "--config", cfg, "--socket", sock],
+                env=env,
+                stderr=log_file,
+            )
+        written = 0
         try:
             c = PoseClient(sock, reconnect=False)
             deadline = time.monotonic() + 10
@@ -208,6 +253,11 @@ def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str
             th1 = _thread_cpu_s(proc.pid)
             split = {k: (th1.get(k, 0.0) - th0.get(k, 0.0)) / wall * 100 for k in th1}
             rss = _rss_mb(proc.pid)
+            if tty is not None:
+                assert tty.stdout is not None and tty.stdin is not None
+                written = int(tty.stdout.readline())  # the writer is done
+                while c.recv(timeout=0.3) is not None:  # until the daemon has sent it all
+                    pass
             c.close()
         finally:
             proc.terminate()
@@ -215,6 +265,12 @@ def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str
             if tty is not None:
                 tty.kill()
                 tty.wait(10)
+        log_text = Path(log_path).read_text()
+    m = _TOTALS.search(log_text)
+    taken = int(m.group(1)) if m else -1
+    # The simulator generates what it is read for, and logs what it had to skip.
+    skipped = sum(int(n) for n in _SKIPPED.findall(log_text))
+    dropped = written - taken if tty is not None else skipped
     return {
         "n": len(lat),
         "p50": statistics.median(lat),
@@ -225,43 +281,53 @@ def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str
         "loop_cpu": split.get("loop", 0.0),
         "dev_cpu": split.get("device", 0.0),
         "rate": len(lat) / duration_s,
+        "taken": taken,
+        "dropped": dropped if taken >= 0 else -1,
     }
 
 
 def run() -> str:
+    overshoot = sleep_overshoot_us()
     rows = []
-    for device, rate in (("sim", 1000), ("sim", 8000), ("pty", 1000), ("pty", 8000)):
-        dm = daemon_run(rate, DURATION_S, device)
+    for rate in (1000, 8000):
         bare = bare_relay(rate, DURATION_S)
         b50, b99 = statistics.median(bare), _pct(bare, 99)
-        rows.append(
-            [
-                "simulated" if device == "sim" else "serial pty (text)",
-                f"{rate} Hz",
-                f"{dm['p50']:.0f} us",
-                f"{dm['p99']:.0f} us",
-                f"{b50:.0f} us",
-                f"{b99:.0f} us",
-                f"{dm['p50'] / b50:.1f}x / {dm['p99'] / b99:.1f}x",
-                f"{dm['rate']:.0f}/s",
-                dm["gaps"],
-                f"{dm['cpu']:.1f} % (loop {dm['loop_cpu']:.0f} %, device thread "
-                f"{dm['dev_cpu']:.0f} %)",
-                f"{dm['rss']:.0f} MB",
-            ]
-        )
+        for device, label in DEVICES.items():
+            dm = daemon_run(rate, DURATION_S, device)
+            rows.append(
+                [
+                    label,
+                    f"{rate} Hz",
+                    f"{dm['p50']:.0f} us",
+                    f"{dm['p99']:.0f} us",
+                    f"{b50:.0f} us",
+                    f"{b99:.0f} us",
+                    f"{dm['p50'] / b50:.1f}x / {dm['p99'] / b99:.1f}x",
+                    f"{dm['rate']:.0f}/s",
+                    f"{dm['taken']} / {dm['dropped']}",
+                    f"{dm['cpu']:.1f} % (loop {dm['loop_cpu']:.1f} %, device thread "
+                    f"{dm['dev_cpu']:.1f} %)",
+                    f"{dm['rss']:.0f} MB",
+                ]
+            )
     return (
         "Device thread -> pipeline -> Unix socket -> PoseClient, real daemon "
-        f"subprocess, {DURATION_S:.0f} s per rate after 1 s warm-up. Latency = client receive "
-        "time - reading timestamp. The simulated device stamps each reading with its "
-        "scheduled time (so its sleep overshoot counts); the serial pty case is a writer "
-        "process on a real pty, read by the real pyserial transport, which stamps readings "
-        "when it reads them, as the HID and serial backends do for real hardware. "
-        "Bare relay = producer thread -> blocking Unix datagram -> "
-        "relay process -> receiver, same rate, same run. The simulated device generates its "
-        "readings in the device thread, so that thread's CPU is the simulator's, not a real "
-        "device's read loop. Seq gaps at the client are by design: poses published in one "
-        "loop iteration reach a client as the newest (latest wins).\n\n"
+        f"subprocess with its default configuration (coalescing window "
+        f"{_default_coalesce_us()} us), {DURATION_S:.0f} s per row after 1 s warm-up. "
+        "Latency = client receive time - reading timestamp. *Read-stamped*: the "
+        "simulator stamps readings when its thread takes them, as the HID and serial "
+        "backends stamp real hardware's and as the bare relay's producer stamps its "
+        "messages. *Schedule-stamped* (the simulator's default, deterministic): stamped "
+        "with their scheduled time, so the simulator's own sleep overshoot counts too: "
+        f"a 200 us sleep ends a median {overshoot:.0f} us late on this VM (1 us timer "
+        "slack). *Serial pty*: a writer process on a real pty, read by the real pyserial "
+        "transport. Bare relay = producer process -> blocking Unix datagram -> relay "
+        "process -> receiver, same rate, same run. The simulator generates its readings "
+        "in the device thread, so that thread's CPU is the simulator's, not a real "
+        "device's read loop. Poses at the client: the newest per coalescing window "
+        "(latest wins; the rest are counted as superseded). Readings taken / dropped: "
+        "what the daemon's pipeline took, from its log at exit, and what the writer "
+        "wrote (or the simulator skipped) beyond that.\n\n"
         + table(
             [
                 "device",
@@ -272,10 +338,16 @@ def run() -> str:
                 "bare p99",
                 "ratio p50 / p99",
                 "poses at client",
-                "seq gaps",
+                "readings taken / dropped",
                 "daemon CPU (one core)",
                 "daemon RSS",
             ],
             rows,
         )
     )
+
+
+def _default_coalesce_us() -> int:
+    from trackballd.config.schema import DaemonSection
+
+    return DaemonSection().coalesce_us

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import itertools
+import re
 import signal
 import socket
 
 import pytest
 
 from trackballd.devices.logfile import PoseRecord, iter_log
+from trackballd.devices.readings import RelativeMotion
 from trackballd.errors import ProtocolError
 from trackballd.stream import protocol as P
 from trackballd.stream.client import PoseClient
@@ -126,3 +128,8 @@ def test_sigterm_flushes_the_recording_and_tells_clients(daemon_factory) -> None
     poses = [r for r in records if isinstance(r, PoseRecord)]
     assert poses and poses[-1].seq >= last.seq
     assert header["meta"]["devices"] == [{"id": "sim", "url": "sim://circle?rate=500"}]
+    # The exit summary counts what the pipeline took: every reading the recording holds.
+    m = re.search(r"sim: (\d+) readings in [\d.]+ s", d.wait_log("readings in"))
+    assert m is not None
+    readings = [r for r in records if isinstance(r, RelativeMotion)]
+    assert int(m.group(1)) == len(readings) > 0

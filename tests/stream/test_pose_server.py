@@ -250,6 +250,30 @@ def test_heartbeats_arrive(make_server) -> None:
         assert hb.last_seq == 7
 
 
+def test_poses_the_publisher_dropped_count_as_superseded_for_subscribers(make_server) -> None:
+    # The daemon publishes only each drain's newest pose per target and says how many
+    # it replaced; a client's heartbeat must account for them (received + superseded
+    # = computed), and only for targets it subscribed to.
+    h = make_server(heartbeat_s=0.05)
+    with RawClient(h.path) as c, RawClient(h.path) as eye_only:
+        c.hello()
+        eye_only.hello()
+        eye_only.send(P.encode_subscribe(1, target_mask=P.target_mask([0])))
+        eye_only.next_event(lambda e: isinstance(e, P.Ack))
+        h.wait_clients(2)
+
+        def go() -> None:
+            h.server.publish(pose(10, target=1), superseded=9)  # seqs 1..9 never offered
+            h.server.publish(pose(11, target=0))
+
+        h.lt.call(go)
+        c.next_event(lambda e: isinstance(e, Pose) and e.seq == 11)
+        hb = c.next_event(lambda e: isinstance(e, P.Heartbeat) and e.last_seq == 11)
+        assert hb.superseded == 9
+        hb = eye_only.next_event(lambda e: isinstance(e, P.Heartbeat) and e.last_seq == 11)
+        assert hb.superseded == 0
+
+
 def test_close_says_goodbye(make_server) -> None:
     h = make_server()
     with RawClient(h.path) as c:

@@ -131,7 +131,7 @@ class DaemonSection(_Model):
     stale_after_ms: Annotated[int, Field(ge=1, le=3_600_000)] = 1000
     # Readings closer together than this are handed to the pipeline in one batch
     # (0 = every read at once): bounds the loop's wakeups for 8 kHz devices.
-    coalesce_us: Annotated[int, Field(ge=0, le=100_000)] = 500
+    coalesce_us: Annotated[int, Field(ge=0, le=100_000)] = 1000
 
 
 # ----- [[devices]] -------------------------------------------------------------

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
 import logging
 import os
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -48,9 +50,30 @@ DEFAULT_DEVICE = "sim://demo"
 RECORD_FLUSH_NS = 20_000_000
 
 
+_PR_SET_TIMERSLACK = 29
+TIMER_SLACK_NS = 1000
+
+
+def tighten_timer_slack(ns: int = TIMER_SLACK_NS) -> bool:
+    """Let this thread's timed sleeps end within `ns` of their deadline (Linux).
+
+    The default slack is 50 us: the kernel may fire a sleeper's timer that late to
+    batch wakeups, which is half a reading at 8 kHz. Threads started afterwards
+    inherit the setting, so the daemon sets it once before starting its readers.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return int(libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
+
+
 @dataclass
 class DeviceStats:
     readings: int = 0
+    started_ns: int = field(default_factory=time.monotonic_ns)
     last_t_ns: int = 0
     status: str = "starting"
     stale: bool = False
@@ -96,12 +119,17 @@ class Daemon:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stopping: asyncio.Event | None = None
         self._buttons: dict[str, int] = {}
+        # Poses computed in the current drain: each target's newest, and how many it replaced.
+        self._latest: dict[int, Pose] = {}
+        self._superseded: dict[int, int] = {}
         self.skipped_readings = 0
 
     # ----- lifecycle -----------------------------------------------------------
     async def run(self) -> int:
         self._loop = asyncio.get_running_loop()
         self._stopping = asyncio.Event()
+        if not tighten_timer_slack():
+            log.debug("timer slack left at the system default")
         for sig in (signal.SIGTERM, signal.SIGINT):
             self._loop.add_signal_handler(sig, self.stop)
         self._loop.add_signal_handler(signal.SIGHUP, self._on_sighup)
@@ -188,8 +216,10 @@ class Daemon:
             await asyncio.to_thread(r.thread.join, 2.0)
             if r.thread.is_alive():
                 log.warning("%s: reader thread did not stop in 2 s", r.entry.device_id)
-        self.runners.clear()
         self._drain()  # what the threads delivered last still reaches clients and the log
+        for r in self.runners.values():
+            self._log_totals(r)
+        self.runners.clear()
         if self.recorder is not None:
             try:
                 self.recorder.close()
@@ -203,6 +233,18 @@ class Daemon:
             self.opentrack.close()
         if self.server is not None:
             await self.server.close()
+
+    def _log_totals(self, r: _Runner) -> None:
+        st = r.stats
+        secs = (time.monotonic_ns() - st.started_ns) / 1e9
+        log.info(
+            "%s: %d readings in %.1f s (%.0f/s), %d reconnect(s)",
+            r.entry.device_id,
+            st.readings,
+            secs,
+            st.readings / secs if secs > 0 else 0.0,
+            r.source.reconnects,
+        )
 
     # ----- devices ---------------------------------------------------------------
     def _start_device(self, entry: DeviceEntry) -> None:
@@ -255,6 +297,10 @@ class Daemon:
         q = self._queue
         while q:
             self._process(q.popleft())
+        self._publish_latest()
+        if self.server is not None:
+            # Now, not on the next loop iteration: that would cost every pose a loop turn.
+            self.server.flush()
         if self.recorder is not None:
             self._flush_recording()
 
@@ -265,6 +311,7 @@ class Daemon:
         rec = self.recorder
         server = self.server
         spnav = self.spnav
+        latest = self._latest
         # A batch comes from one device thread: its bookkeeping is done once per batch.
         runner = self.runners.get(batch[0].device_id)
         if runner is not None:
@@ -277,42 +324,64 @@ class Daemon:
                     server.publish_status(
                         runner.entry.device_id, Status.CONNECTED.value, "data again"
                     )
+        feed = pipeline.feed
+        superseded = self._superseded
         for r in batch:
-            dev_id = r.device_id
             if rec is not None:
                 self._record(r)
             if isinstance(r, DeviceStatus):
                 if runner is not None:
                     runner.stats.status = r.status.value
+                    runner.stats.readings -= 1  # a status is not a reading
                 if server is not None:
-                    server.publish_status(dev_id, r.status.value, r.detail, r.t_ns)
+                    server.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
             elif spnav is not None:
-                self._buttons_changed(dev_id, r.buttons)
+                self._buttons_changed(r.device_id, r.buttons)
             try:
-                poses = pipeline.feed(r)
+                poses = feed(r)
             except Exception as e:  # one bad reading must not stop the stream
-                self.skipped_readings += 1
-                if self.skipped_readings == 1 or self.skipped_readings % 1000 == 0:
-                    log.warning(
-                        "%s: reading skipped (%d so far): %s: %s",
-                        dev_id,
-                        self.skipped_readings,
-                        type(e).__name__,
-                        e,
-                    )
+                self._skip(r, e)
                 continue
             for p in poses:
-                self._publish(p)
+                if self.recorder is not None:
+                    self._record(pose_record(p))
+                # Latest wins already here: of one drain's poses only each target's
+                # newest is published; the ones it replaces are counted as superseded.
+                t = p.target
+                if latest.pop(t, None) is not None:
+                    superseded[t] = superseded.get(t, 0) + 1
+                latest[t] = p
 
-    def _publish(self, p: Pose) -> None:
+    def _skip(self, r: Reading, e: Exception) -> None:
+        self.skipped_readings += 1
+        if self.skipped_readings == 1 or self.skipped_readings % 1000 == 0:
+            log.warning(
+                "%s: reading skipped (%d so far): %s: %s",
+                r.device_id,
+                self.skipped_readings,
+                type(e).__name__,
+                e,
+            )
+
+    def _publish_latest(self) -> None:
+        latest = self._latest
+        if not latest:
+            return
+        superseded = self._superseded
+        for target, p in latest.items():
+            self._publish(p, record=False, superseded=superseded.get(target, 0))
+        latest.clear()
+        superseded.clear()
+
+    def _publish(self, p: Pose, *, record: bool = True, superseded: int = 0) -> None:
         if self.server is not None:
-            self.server.publish(p)
+            self.server.publish(p, superseded=superseded)
         if self.opentrack is not None:
             self.opentrack.publish(p)
         if self.spnav is not None and p.target == self.pipeline.target:
             eye = self.pipeline.manipulator.pose(EYE_TARGET)
             self.spnav.update(p.rbt, p.t_ns, frame=eye)
-        if self.recorder is not None:
+        if record and self.recorder is not None:
             self._record(pose_record(p))
 
     def _buttons_changed(self, dev_id: str, buttons: int) -> None:
@@ -323,6 +392,10 @@ class Daemon:
             return
         self._buttons[dev_id] = buttons
         changed = old ^ buttons
+        # The motion before the press goes out before it (spnav keeps that order).
+        p = self._latest.get(self.pipeline.target)
+        if p is not None:
+            self.spnav.update(p.rbt, p.t_ns, frame=self.pipeline.manipulator.pose(EYE_TARGET))
         for i in range(changed.bit_length()):
             if changed >> i & 1:
                 self.spnav.button(i, bool(buttons >> i & 1))
@@ -421,6 +494,7 @@ class Daemon:
             if r is not None:
                 r.source.stop()
                 log.info("SIGHUP: closing %s", dev_id)
+                self._log_totals(r)
         for dev_id, entry in [*diff.changed.items(), *diff.added.items()]:
             log.info("SIGHUP: opening %s (%s)", dev_id, entry.url)
             try:

@@ -99,12 +99,14 @@ class ReconnectingSource:
         self.clock: Clock = clock or SystemClock()
         self.read_timeout_s = read_timeout_s
         # Batches closer together than this are merged (see _read_coalesced).
-        self.coalesce_s = coalesce_s
+        self._coalesce_ns = round(coalesce_s * 1e9)
         self._stop = threading.Event()
         self._seq = 0
         self.device: Device | None = None
         self.reconnects = 0
-        self._last_yield = 0.0
+        self._last_yield_ns = 0
+        self._next_due_ns = 0
+        self._busy = False  # batches are coming faster than one per coalesce window
         self._pending_lost: DeviceLost | None = None
 
     def stop(self) -> None:
@@ -121,22 +123,50 @@ class ReconnectingSource:
         )
 
     def _read_coalesced(self, dev: Device) -> list[Reading]:
-        """One batch. A batch that comes sooner than `coalesce_s` after the previous one
-        is held until `coalesce_s` has passed and merged with everything the device has
-        by then (one non-blocking drain), so a fast device (8 kHz) costs ~1/coalesce_s
-        wakeups a second, here and in the consumer, while a slow one is passed on at once.
+        """One batch, at most one per `coalesce_s` while the device is busy.
+
+        A batch that comes within half a window of the previous one (a device
+        reporting faster than 2/coalesce_s; half, so one reporting once a window is
+        never held for its jitter) is held until a window after the previous batch (or
+        after its own first reading, if later), merged with everything the device has
+        by then, and the source turns *busy*.
+        While busy it sleeps out each window first and then takes all that is pending
+        in one read: one wakeup per window, here and in the consumer, however fast the
+        device (8 kHz costs 1/coalesce_s wakeups a second, not 8000). A read that then
+        has to wait for data means the burst is over, and the next batch is passed on
+        as soon as it comes. Windows are measured from the newest reading handed on,
+        so a device on a fixed schedule is drained just as a reading falls due.
         """
+        c = self._coalesce_ns
+        if c <= 0:
+            return dev.read(self.read_timeout_s)
+        if self._busy:
+            now = time.monotonic_ns()
+            if now < self._next_due_ns and self._stop.wait((self._next_due_ns - now) / 1e9):
+                return []
         batch = dev.read(self.read_timeout_s)
-        if not batch or self.coalesce_s <= 0.0:
+        now = time.monotonic_ns()
+        if not batch:
+            self._busy = False
             return batch
-        now = time.monotonic()
-        due = self._last_yield + self.coalesce_s
-        if now < due and not self._stop.wait(due - now):
-            try:
-                batch.extend(dev.read(0.0))
-            except DeviceLost as e:
-                self._pending_lost = e  # deliver what is held first, then the loss
-        self._last_yield = time.monotonic()
+        if self._busy:
+            if now - self._next_due_ns > c // 2:  # the read waited: nothing was pending
+                self._busy = False
+        elif now < self._last_yield_ns + c // 2:
+            due = self._last_yield_ns + c
+            first = batch[0].t_ns
+            if now - c < first <= now:  # stamped on this clock (not a test's virtual one)
+                due = max(due, first + c)
+            if not self._stop.wait((due - now) / 1e9):
+                try:
+                    batch.extend(dev.read(0.0))
+                except DeviceLost as e:
+                    self._pending_lost = e  # deliver what is held first, then the loss
+            self._busy = True
+            now = time.monotonic_ns()
+        newest = batch[-1].t_ns
+        self._last_yield_ns = now
+        self._next_due_ns = (newest if now - c < newest <= now else now) + c
         return batch
 
     def readings(self) -> Iterator[list[Reading]]:

@@ -12,8 +12,10 @@ carries the drag button and the release comes last.
 Time comes from an injectable `Clock`: with the system clock `read()` paces
 itself to real time; with a `VirtualClock` a test runs instantly. Every
 reading is stamped with its scheduled time, so the same script, rate and
-seed give the same readings however `read()` is called. `generate()` runs
-the same engine without threads or clocks.
+seed give the same readings however `read()` is called; `stamp="read"`
+stamps them instead when `read()` takes them, as the HID and serial backends
+stamp real hardware's. `generate()` runs the same engine without threads or
+clocks.
 
 URL: `sim://NAME?rate=1000&seed=1&loop=1&kind=relative` or
 `sim://script/PATH.toml` (docs/simulated.md).
@@ -70,6 +72,8 @@ MULTI_PER_NOTCH_S = 50.0  # tz deflection per wheel notch/s
 INT16_MAX = 32767
 
 _VELOCITY_WINDOW_NS = 10_000_000
+STAMPS = ("schedule", "read")
+_NO_EDGE = 1 << 62  # "no edge ahead": later than any program time
 
 
 class VirtualClock:
@@ -142,6 +146,11 @@ class _Engine:
             (round(faults.stall_every_ms * 1e6), round(faults.stall_ms * 1e6), "stall"),
         ]
         self._windows = [w for w in self._windows if w[0] > 0]
+        self._accumulate = kind != "absolute"
+        self._corrupting = faults.garbage > 0 or faults.extreme > 0
+        # Set by a stamp="read" device for each read: the time every reading gets.
+        self.read_stamp: int | None = None
+        self._edge_cache = (0, -1)  # (after, next edge after it): empty to start
 
     # -- schedule ----------------------------------------------------------
 
@@ -166,10 +175,16 @@ class _Engine:
         return best
 
     def next_time(self) -> int:
-        k = self.last_t // self.period + 1 if self.last_t >= 0 else 0
+        last = self.last_t
+        k = last // self.period + 1 if last >= 0 else 0
         ts = k * self.period
-        te = self._next_edge(self.last_t)
-        return ts if te is None or ts < te else te
+        # The next edge after `last` is the same for every `last` up to it: keep it.
+        lo, te = self._edge_cache
+        if not lo <= last < te:
+            nxt = self._next_edge(last)
+            te = _NO_EDGE if nxt is None else nxt
+            self._edge_cache = (last, te)
+        return ts if ts < te else te
 
     def unplug_end(self, t: int) -> int:
         """The first time after `t` when the device is back."""
@@ -215,7 +230,12 @@ class _Engine:
 
     def _event(self, tau: int, out: list[Reading]) -> _Lost | None:
         self.last_t = tau
-        mode = self.mode_at(tau)
+        # mode_at(tau), without sampling the script twice (this runs 8000 times a second)
+        mode = self._overlay(tau) if self._windows else ""
+        frame = None
+        if not mode:
+            frame = self.script.frame(tau, accumulate=self._accumulate)
+            mode = frame.mode
         if mode == "unplug":
             if self._unplugged:
                 return None
@@ -223,7 +243,8 @@ class _Engine:
             return _Lost(tau, self.unplug_end(tau))
         if mode == "stall":
             return None
-        frame = self.script.frame(tau, accumulate=self.kind != "absolute")
+        if frame is None:
+            frame = self.script.frame(tau, accumulate=self._accumulate)
         start = len(out)
         if self.kind == "relative":
             self._relative(tau, frame, out)
@@ -231,7 +252,8 @@ class _Engine:
             self._absolute(tau, frame, out)
         else:
             self._multiaxis(tau, frame, out)
-        self._corrupt(out, start, mode)
+        if mode or self._corrupting:
+            self._corrupt(out, start, mode)
         return None
 
     def _noise(self) -> float:
@@ -255,13 +277,27 @@ class _Engine:
         self._prev_buttons = buttons
 
     def _relative(self, tau: int, f: Frame, out: list[Reading]) -> None:
-        cur = (
-            round(f.x + self._noise()),
-            round(f.y + self._noise()),
-            round(f.wheel),
-            round(f.hwheel),
-        )
-        t_ns = self.t0 + tau
+        nz = self.noise
+        if nz > 0:
+            gauss = self._noise_rng.gauss
+            x = round(f.x + gauss(0.0, nz))
+            y = round(f.y + gauss(0.0, nz))
+        else:
+            x, y = round(f.x), round(f.y)
+        cur = (x, y, round(f.wheel), round(f.hwheel))
+        t_ns = self.t0 + tau if self.read_stamp is None else self.read_stamp
+        prev, b = self._prev, f.buttons
+        if prev is not None and b == self._prev_buttons:
+            # _emit_pattern's common case, inline: this runs 8000 times a second.
+            if cur != prev or self.idle:
+                self.seq += 1
+                r = RelativeMotion(
+                    x - prev[0], y - prev[1], cur[2] - prev[2], cur[3] - prev[3], b,
+                    t_ns=t_ns, seq=self.seq, device_id=self.device_id,
+                )  # fmt: skip
+                out.append(r)
+            self._prev = cur
+            return
 
         def make(c: tuple[int, ...], p: tuple[int, ...], b: int) -> Reading:
             return RelativeMotion(
@@ -283,7 +319,7 @@ class _Engine:
             round(_clamp(c + (f.x + self._noise()) * ABS_UNITS_PER_PX, 0, ABS_MAX)),
             round(_clamp(c + (f.y + self._noise()) * ABS_UNITS_PER_PX, 0, ABS_MAX)),
         )
-        t_ns = self.t0 + tau
+        t_ns = self.t0 + tau if self.read_stamp is None else self.read_stamp
 
         def make(cc: tuple[int, ...], _p: tuple[int, ...], b: int) -> Reading:
             touching = bool(b & 1)
@@ -317,7 +353,7 @@ class _Engine:
         fs = MULTI_FULL_SCALE
         cur = tuple(round(_clamp(v + self._noise(), -fs, fs)) for v in axes)
         buttons = 0 if f.drag else f.buttons
-        t_ns = self.t0 + tau
+        t_ns = self.t0 + tau if self.read_stamp is None else self.read_stamp
 
         def make(c: tuple[int, ...], _p: tuple[int, ...], b: int) -> Reading:
             tx, ty, tz, rx, ry, rz = c
@@ -402,6 +438,7 @@ class SimulatedDevice:
         clock: Clock | None = None,
         url: str = "",
         max_backlog_s: float = 0.5,
+        stamp: str = "schedule",
     ) -> None:
         if isinstance(script, str):
             script = builtin(script, seed=seed)
@@ -433,6 +470,9 @@ class SimulatedDevice:
                 raise DeviceError(
                     f"{what}_ms ({dur:g}) must be shorter than {what}_every_ms ({every:g})"
                 )
+        if stamp not in STAMPS:
+            raise DeviceError(f"stamp={stamp!r}: use one of {', '.join(STAMPS)}")
+        self.stamp = stamp
         self.idle = idle
         self.noise = noise
         self.clock: Clock = clock or SystemClock()
@@ -444,6 +484,8 @@ class SimulatedDevice:
             url=url or f"sim://{script.name}",
         )
         self._engine: _Engine | None = None
+        self._skip_unlogged = 0
+        self._skip_logged_at = -NS
         self._open = False
         self._lost_pending: str | None = None
 
@@ -505,7 +547,12 @@ class SimulatedDevice:
         if eng.last_t >= 0 and now - eng.last_t > self.max_backlog_ns:
             # A reader this far behind would be handed a flood; like a device's own
             # buffer, keep only the newest and let the skipped motion arrive summed.
+            before = eng.skipped_ns
             eng.skip_to(now - self.max_backlog_ns)
+            self._log_skip(eng.skipped_ns - before, now)
+        if self.stamp == "read":
+            # One stamp for all a read takes, as a backend stamps the reports it drained.
+            eng.read_stamp = eng.t0 + now
         out, lost = eng.advance(now)
         if lost is not None:
             ms = (lost.until_ns - lost.at_ns) / 1e6
@@ -516,7 +563,25 @@ class SimulatedDevice:
             raise DeviceLost(msg)
         return out
 
+    def _log_skip(self, skipped_ns: int, now: int, *, force: bool = False) -> None:
+        self._skip_unlogged += skipped_ns
+        if not self._skip_unlogged or (now - self._skip_logged_at < NS and not force):
+            return  # at most one line a second; close() tells the rest
+        n = self._skip_unlogged * self.rate_hz / NS
+        log.warning(
+            "%s: the reader fell over %.1f s behind: ~%.0f readings (%.0f ms) skipped, "
+            "their motion arrives summed",
+            self.device_id,
+            self.max_backlog_ns / NS,
+            n,
+            self._skip_unlogged / 1e6,
+        )
+        self._skip_logged_at = now
+        self._skip_unlogged = 0
+
     def close(self) -> None:
+        if self._engine is not None:
+            self._log_skip(0, self.clock.monotonic_ns() - self._engine.t0, force=True)
         self._open = False
         self._lost_pending = None
 
@@ -561,7 +626,7 @@ class SimulatedDevice:
 
 # -- URLs ------------------------------------------------------------------------
 
-URL_OPTIONS = ("rate", "seed", "loop", "kind", "idle", "noise", *FAULT_KEYS)
+URL_OPTIONS = ("rate", "seed", "loop", "kind", "idle", "noise", "stamp", *FAULT_KEYS)
 
 _REGISTRY: dict[tuple[str, str], SimulatedDevice] = {}
 _REGISTRY_LOCK = threading.Lock()
@@ -623,6 +688,9 @@ def build_from_url(
     kind = opts.get("kind")
     if kind is not None and kind not in KINDS:
         raise DeviceError(f"sim option kind={kind!r}: use one of {', '.join(KINDS)}")
+    stamp = opts.get("stamp", "schedule")
+    if stamp not in STAMPS:
+        raise DeviceError(f"sim option stamp={stamp!r}: use one of {', '.join(STAMPS)}")
     fault_over = {k: _num(k, opts[k]) for k in FAULT_KEYS if k in opts}
     for k in ("garbage", "extreme"):
         if fault_over.get(k, 0) > 1:
@@ -642,6 +710,7 @@ def build_from_url(
         noise=_num("noise", opts["noise"]) if "noise" in opts else 0.0,
         clock=clock,
         url=parsed.raw,
+        stamp=stamp,
     )
 
 

@@ -177,13 +177,17 @@ class _Client(asyncio.Protocol):
         self.flush()
 
     # ----- sending ------------------------------------------------------------
-    def offer(self, target: int, frame: bytes) -> None:
-        """Latest wins: replace this target's unsent pose; keep publish order across targets."""
+    def offer(self, target: int, frame: bytes, superseded: int = 0) -> None:
+        """Latest wins: replace this target's unsent pose; keep publish order across targets.
+
+        `superseded`: older poses of this target the publisher already dropped for it.
+        """
         if not self.subscription.wants(target):
             return
         pending = self.pending
         if pending.pop(target, None) is not None:
-            self.superseded += 1
+            superseded += 1
+        self.superseded += superseded
         pending[target] = frame
 
     def send_reliable(self, frame: bytes) -> None:
@@ -319,7 +323,7 @@ class PoseServer:
         self._tcp_addr: tuple[str, int] | None = None
         self._all: dict[_Client, None] = {}  # in connection order
         self._open: list[_Client] = []
-        self._flush_scheduled = False
+        self._flush_handle: asyncio.Handle | None = None
         self._hb_task: asyncio.Task[None] | None = None
         self._started = False
         self._closed = False
@@ -435,8 +439,13 @@ class PoseServer:
         await self.close()
 
     # ----- publishing ---------------------------------------------------------
-    def publish(self, pose: Pose) -> None:
-        """Offer `pose` to every client; never blocks. Latest wins per (client, target)."""
+    def publish(self, pose: Pose, *, superseded: int = 0) -> None:
+        """Offer `pose` to every client; never blocks. Latest wins per (client, target).
+
+        `superseded` counts the poses of this target computed since the last publish
+        and never offered (the daemon publishes only each drain's newest): clients see
+        them in their heartbeats' superseded count, as if this server had dropped them.
+        """
         if self._closed:
             return
         idx = self._device_index.get(pose.device_id)
@@ -452,7 +461,7 @@ class PoseServer:
         self.published += 1
         if self._open:
             for c in self._open:
-                c.offer(target, frame)
+                c.offer(target, frame, superseded)
             self._dirty()
 
     def publish_threadsafe(self, pose: Pose) -> None:
@@ -491,14 +500,23 @@ class PoseServer:
         return idx
 
     def _dirty(self) -> None:
-        if not self._flush_scheduled and not self._closed:
-            self._flush_scheduled = True
-            self._loop.call_soon(self._flush_all)
+        if self._flush_handle is None and not self._closed:
+            self._flush_handle = self._loop.call_soon(self._flush_all)
 
     def _flush_all(self) -> None:
-        self._flush_scheduled = False
+        self._flush_handle = None
         for c in self._open:
             c.flush()
+
+    def flush(self) -> None:
+        """Write what is pending now rather than at the end of this loop iteration.
+
+        For a publisher that has published a whole batch (the daemon, once per drain).
+        """
+        h = self._flush_handle
+        if h is not None:
+            h.cancel()
+            self._flush_all()
 
     # ----- clients --------------------------------------------------------------
     def _loop_time(self) -> float:

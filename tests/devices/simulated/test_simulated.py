@@ -268,6 +268,29 @@ def test_garbage_and_extreme_faults() -> None:
     assert same >= len(clean) - len(wild) - 5
 
 
+def test_read_stamps_are_the_read_time_and_the_readings_are_the_same() -> None:
+    # stamp=read changes the stamps only: a backend's view of the same hardware.
+    def run(stamp: str) -> list[tuple[list, int]]:
+        clock = VirtualClock(5 * NS)
+        dev = SimulatedDevice("circle", rate_hz=8000, clock=clock, stamp=stamp)
+        dev.open()
+        reads = []
+        for step in (0, 1_000_000, 130_000, 2_000_000):
+            clock.advance(step)
+            reads.append((dev.read(0.0), clock.monotonic_ns()))
+        return reads
+
+    sched, read = run("schedule"), run("read")
+    for (a, _), (b, now) in zip(sched, read, strict=True):
+        assert [r.t_ns for r in b] == [now] * len(b)  # one stamp: when read() took them
+        assert len(a) == len(b) > 0
+        assert [(r.dx, r.dy, r.buttons, r.seq) for r in a] == [
+            (r.dx, r.dy, r.buttons, r.seq) for r in b
+        ]
+        assert len({r.t_ns for r in a}) == len(a)  # the schedule: one time per reading
+    assert build_from_url(parse_device_url("sim://circle?stamp=read"), "x").stamp == "read"
+
+
 def test_sim_urls_and_options() -> None:
     dev = device_from_url(parse_device_url("sim://circle?rate=1000&seed=1"), "s1")
     assert dev.rate_hz == 1000 and dev.seed == 1 and dev.info.device_id == "s1"
@@ -292,6 +315,7 @@ def test_sim_urls_and_options() -> None:
         ("sim://circle?loop=maybe", "use 1 or 0"),
         ("sim://circle?unplug_every_ms=100&unplug_ms=200", "shorter than"),
         ("sim://script/no/such.toml", "not found.*sim://script//no/such.toml"),
+        ("sim://circle?stamp=now", "stamp='now': use one of schedule, read"),
     ],
 )
 def test_bad_sim_urls(url: str, match: str) -> None:
