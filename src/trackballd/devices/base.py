@@ -191,6 +191,7 @@ class ReconnectingSource:
                 continue
             self.device = dev
             self.backoff.reset()
+            self._busy = False  # a reopened device starts as a new one: passed on at once
             if ever_connected:
                 self.reconnects += 1
                 log.info("%s: reconnected (%s)", self.device_id, dev.info.name)
