@@ -1,6 +1,6 @@
 """Bugs this suite found in code it does not own, one test each (docs/reliability.md).
 
-All seven are fixed; each test stays as a regression test. A new bug found here gets
+All eight are fixed; each test stays as a regression test. A new bug found here gets
 `xfail(strict=True)` until it is fixed (the suite turns red on XPASS, so the marker
 cannot outlive the fix). docs/reliability.md lists each bug and its fix.
 """
@@ -82,6 +82,26 @@ def test_recording_cut_by_a_full_disk_still_replays(daemon: DaemonFactory) -> No
         d.wait_log("streaming goes on without recording", timeout=20)
     assert d.record.read_bytes().endswith(b"\n")
     assert sum(1 for _ in open_recording(d.record).records()) > 0
+
+
+def test_a_full_disk_mid_batch_loses_no_reading(daemon: DaemonFactory) -> None:
+    """At 8 kHz a drain holds several readings, and the write that fails is made while
+    recording the first of them. The daemon then recorded the next one into the
+    recorder it had already dropped: an assertion, a traceback and the rest of the
+    batch lost. Found in review; fixed (the drain checks the recorder per reading)."""
+    from .conftest import tracebacks
+
+    d = daemon('[[devices]]\nurl = "sim://circle?rate=8000"\nid = "sim"\n', record=True)
+    assert d.record is not None
+    with RawClient(str(d.socket)) as c:
+        c.wait_poses(100)
+        limit = d.record.stat().st_size + 32 * 1024
+        _soft, hard = resource.prlimit(d.proc.pid, resource.RLIMIT_FSIZE)
+        resource.prlimit(d.proc.pid, resource.RLIMIT_FSIZE, (limit, hard))
+        d.wait_log("streaming goes on without recording", timeout=20)
+        n = c.pose_count
+        c.wait_poses(n + 300)  # streaming goes on
+    assert d.proc.poll() is None and tracebacks(d) == []
 
 
 @pytest.mark.parametrize("token", ["t" * 129, "é" * 70], ids=["129-ascii", "70-accented"])

@@ -308,7 +308,6 @@ class Daemon:
         if not batch:
             return
         pipeline = self.pipeline
-        rec = self.recorder
         server = self.server
         spnav = self.spnav
         latest = self._latest
@@ -327,7 +326,7 @@ class Daemon:
         feed = pipeline.feed
         superseded = self._superseded
         for r in batch:
-            if rec is not None:
+            if self.recorder is not None:  # not cached: a write error mid-batch drops it
                 self._record(r)
             if isinstance(r, DeviceStatus):
                 if runner is not None:
