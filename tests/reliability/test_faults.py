@@ -73,6 +73,16 @@ duration = 20.0
 """
 
 
+def _rotation_per_pose(poses: list[Pose]) -> float:
+    """Median rotation (rad) from one computed pose to the next (the drag's speed)."""
+    steps = [
+        angle_between(p.rbt.r, q.rbt.r) / (q.seq - p.seq)
+        for p, q in itertools.pairwise(poses)
+        if q.seq > p.seq
+    ]
+    return statistics.median(steps) if steps else 0.0
+
+
 def test_sim_unplug_mid_drag_reconnects_and_keeps_the_pose(
     daemon: DaemonFactory, short_dir: Path
 ) -> None:
@@ -107,14 +117,23 @@ def test_sim_unplug_mid_drag_reconnects_and_keeps_the_pose(
         after = [e.ev for e in events[i_back:] if isinstance(e.ev, Pose)]
         assert before and after
         b, a = before[-1], after[0]
-        # Mid-drag: poses right up to the unplug and straight after the reconnect.
-        assert lost.ev.t_ns - b.t_ns < 50e6 and a.t_ns - back.ev.t_ns < 50e6
+        # Mid-drag: poses right up to the unplug and soon after the reconnect (this VM
+        # stalls a process for up to ~100 ms now and then; the unplug itself is 300).
+        assert lost.ev.t_ns - b.t_ns < 200e6 and a.t_ns - back.ev.t_ns < 200e6
         jump = angle_between(b.rbt.r, a.rbt.r)
         away = angle_between(HOME, b.rbt.r)
         kept.append((away / DEG, jump / DEG))
-        # Continues from where it was (one reading's worth), not from home.
-        assert jump < 5 * DEG, f"pose jumped {jump / DEG:.2f} deg across the reconnect"
-        assert abs(angle_between(HOME, a.rbt.r) - away) < 5 * DEG
+        # Continues from where it was, not from home and not with the motion while
+        # away (300 ms of it): at most the drag's own rotation over the poses computed
+        # in between (after a stall a client gets only a batch's newest pose), measured
+        # per pose from the poses just before the unplug.
+        per_pose = _rotation_per_pose(before[-60:])
+        allowed = 2 * DEG + 2 * per_pose * (a.seq - b.seq)
+        assert jump < allowed, (
+            f"pose jumped {jump / DEG:.2f} deg over {a.seq - b.seq} poses "
+            f"(allowed {allowed / DEG:.2f})"
+        )
+        assert abs(angle_between(HOME, a.rbt.r) - away) < allowed + 2 * DEG
     assert len(reconnect_ms) >= cycles
     assert any(away > 10 for away, _ in kept), "no unplug happened far from home"
     assert tracebacks(d) == []

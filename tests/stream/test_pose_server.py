@@ -68,6 +68,40 @@ def test_a_non_socket_at_the_path_is_refused(loop_thread, sock_dir) -> None:
         assert f.read() == "precious"
 
 
+def test_the_fallback_directory_is_created_private_when_a_config_names_it(
+    make_server, sock_dir, monkeypatch
+) -> None:
+    # Without XDG_RUNTIME_DIR the config names /tmp/trackballd-UID/trackballd.sock
+    # without creating anything; the server must create that directory (0700) itself.
+    from trackballd.stream import paths
+
+    fallback = os.path.join(sock_dir, "tb-uid")
+    monkeypatch.setattr(paths, "fallback_dir", lambda: fallback)
+    h = make_server(unix_path=os.path.join(fallback, "trackballd.sock"))
+    st = os.stat(fallback)
+    assert stat.S_ISDIR(st.st_mode) and stat.S_IMODE(st.st_mode) == 0o700
+    with RawClient(h.path) as c:
+        c.hello()
+
+
+def test_a_shared_fallback_directory_is_refused(loop_thread, sock_dir, monkeypatch) -> None:
+    from trackballd.stream import paths
+
+    fallback = os.path.join(sock_dir, "tb-uid")
+    os.mkdir(fallback)
+    os.chmod(fallback, 0o777)  # anyone could swap the socket
+    monkeypatch.setattr(paths, "fallback_dir", lambda: fallback)
+    server = PoseServer(unix_path=os.path.join(fallback, "trackballd.sock"))
+    with pytest.raises(ProtocolError, match="not a private directory"):
+        loop_thread.run(server.start())
+
+
+def test_a_missing_socket_directory_is_named(loop_thread, sock_dir) -> None:
+    server = PoseServer(unix_path=os.path.join(sock_dir, "no", "such", "s.sock"))
+    with pytest.raises(ProtocolError, match=r"directory .*/no/such does not exist"):
+        loop_thread.run(server.start())
+
+
 # ----- streaming ---------------------------------------------------------------------
 def test_poses_arrive_in_order_bit_for_bit(make_server) -> None:
     h = make_server()

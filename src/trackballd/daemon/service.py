@@ -134,13 +134,16 @@ class Daemon:
             self._loop.add_signal_handler(sig, self.stop)
         self._loop.add_signal_handler(signal.SIGHUP, self._on_sighup)
         try:
-            await self._start_outputs()
-            self._start_recording()
+            # A bad device URL is a config error: say so before anything is listening.
             for i, entry in enumerate(self.config.devices):
                 try:
-                    self._start_device(entry)
+                    open_url(entry.url, device_id=entry.device_id)
                 except TrackballdError as e:
                     raise ConfigError(f"devices[{i}].url = {entry.url!r}: {e}") from None
+            await self._start_outputs()
+            self._start_recording()
+            for entry in self.config.devices:
+                self._start_device(entry)
             log.info(
                 "running: %d device(s), stream on %s%s",
                 len(self.runners),

@@ -122,6 +122,13 @@ class ReconnectingSource:
             status, detail, t_ns=self.clock.monotonic_ns(), seq=self._seq, device_id=self.device_id
         )
 
+    def _wait(self, seconds: float) -> bool:
+        """Sleep on the source's clock; True when stop() was called (it ends a real wait)."""
+        if isinstance(self.clock, SystemClock):
+            return self._stop.wait(seconds)
+        self.clock.sleep(seconds)
+        return self._stop.is_set()
+
     def _read_coalesced(self, dev: Device) -> list[Reading]:
         """One batch, at most one per `coalesce_s` while the device is busy.
 
@@ -141,11 +148,11 @@ class ReconnectingSource:
         if c <= 0:
             return dev.read(self.read_timeout_s)
         if self._busy:
-            now = time.monotonic_ns()
-            if now < self._next_due_ns and self._stop.wait((self._next_due_ns - now) / 1e9):
+            now = self.clock.monotonic_ns()
+            if now < self._next_due_ns and self._wait((self._next_due_ns - now) / 1e9):
                 return []
         batch = dev.read(self.read_timeout_s)
-        now = time.monotonic_ns()
+        now = self.clock.monotonic_ns()
         if not batch:
             self._busy = False
             return batch
@@ -157,13 +164,13 @@ class ReconnectingSource:
             first = batch[0].t_ns
             if now - c < first <= now:  # stamped on this clock (not a test's virtual one)
                 due = max(due, first + c)
-            if not self._stop.wait((due - now) / 1e9):
+            if not self._wait((due - now) / 1e9):
                 try:
                     batch.extend(dev.read(0.0))
                 except DeviceLost as e:
                     self._pending_lost = e  # deliver what is held first, then the loss
             self._busy = True
-            now = time.monotonic_ns()
+            now = self.clock.monotonic_ns()
         newest = batch[-1].t_ns
         self._last_yield_ns = now
         self._next_due_ns = (newest if now - c < newest <= now else now) + c
@@ -184,10 +191,7 @@ class ReconnectingSource:
             except DeviceError as e:
                 delay = self.backoff.next_delay()
                 log.info("%s: cannot open (%s); retrying in %.2fs", self.device_id, e, delay)
-                if isinstance(self.clock, SystemClock):
-                    self._stop.wait(delay)  # a stop() interrupts the wait
-                else:
-                    self.clock.sleep(delay)
+                self._wait(delay)
                 continue
             self.device = dev
             self.backoff.reset()

@@ -10,20 +10,13 @@ from ..errors import ProtocolError
 SOCKET_NAME = "trackballd.sock"
 
 
-def default_socket_path(create: bool = True) -> str:
-    """`$XDG_RUNTIME_DIR/trackballd.sock`; without XDG_RUNTIME_DIR, `/tmp/trackballd-UID/`.
+def fallback_dir() -> str:
+    """Where sockets go without XDG_RUNTIME_DIR: `/tmp/trackballd-UID`."""
+    return f"/tmp/trackballd-{os.getuid()}"
 
-    The fallback directory is created 0700 (with `create`, as the server does)
-    and must belong to us: a directory someone else made in /tmp could let
-    them replace the socket.
-    """
-    runtime = os.environ.get("XDG_RUNTIME_DIR")
-    if runtime:
-        return os.path.join(runtime, SOCKET_NAME)
+
+def _ensure_private_dir(d: str) -> None:
     uid = os.getuid()
-    d = f"/tmp/trackballd-{uid}"
-    if not create:
-        return os.path.join(d, SOCKET_NAME)
     try:
         os.mkdir(d, 0o700)
     except FileExistsError:
@@ -35,7 +28,33 @@ def default_socket_path(create: bool = True) -> str:
         raise ProtocolError(
             f"{d} is not a private directory of uid {uid}; remove it or set XDG_RUNTIME_DIR"
         )
+
+
+def default_socket_path(create: bool = True) -> str:
+    """`$XDG_RUNTIME_DIR/trackballd.sock`; without XDG_RUNTIME_DIR, `/tmp/trackballd-UID/`.
+
+    The fallback directory is created 0700 (with `create`, as the server does)
+    and must belong to us: a directory someone else made in /tmp could let
+    them replace the socket.
+    """
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    if runtime:
+        return os.path.join(runtime, SOCKET_NAME)
+    d = fallback_dir()
+    if create:
+        _ensure_private_dir(d)
     return os.path.join(d, SOCKET_NAME)
+
+
+def prepare_socket_dir(path: str) -> None:
+    """Before a server binds `path`: the fallback directory is created and checked
+    (a config names it without creating it: loading one has no side effects); any
+    other directory must exist, and saying so beats bind()'s bare ENOENT."""
+    parent = os.path.dirname(os.path.abspath(path))
+    if parent == fallback_dir():
+        _ensure_private_dir(parent)
+    elif not os.path.isdir(parent):
+        raise ProtocolError(f"cannot listen on {path}: directory {parent} does not exist")
 
 
 def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:

@@ -42,7 +42,7 @@ from typing import Literal
 from ..controller import Pose
 from ..errors import ConfigError, ProtocolError, TrackballdError
 from . import protocol as P
-from .paths import default_socket_path
+from .paths import default_socket_path, prepare_socket_dir
 
 log = logging.getLogger(__name__)
 
@@ -356,6 +356,7 @@ class PoseServer:
         self._hb_task = self._loop.create_task(self._housekeeping(), name="trackballd-heartbeat")
 
     async def _start_unix(self, path: str) -> None:
+        prepare_socket_dir(path)
         _clear_stale_socket(path)
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         try:

@@ -38,8 +38,9 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import cast
 
-from ..errors import ConfigError
+from ..errors import ConfigError, ProtocolError
 from ..geometry import Quat, RigTForm, Vec3
+from .paths import fallback_dir, prepare_socket_dir
 
 log = logging.getLogger(__name__)
 
@@ -648,6 +649,11 @@ def bind_socket(path: str, mode: int = 0o600) -> socket.socket:
     if len(os.fsencode(path)) > 107:
         raise ConfigError(f"spnav socket path is longer than 107 bytes: {path}")
     parent = os.path.dirname(os.path.abspath(path))
+    if parent == fallback_dir():
+        try:
+            prepare_socket_dir(path)
+        except ProtocolError as e:
+            raise ConfigError(f"spnav socket {path}: {e}") from None
     if not os.path.isdir(parent):
         raise ConfigError(f"spnav socket {path}: directory {parent} does not exist")
     _probe_existing(path)
