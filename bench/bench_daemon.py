@@ -17,6 +17,7 @@ the number to compare.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import socket
@@ -140,7 +141,9 @@ def _rss_mb(pid: int) -> float:
     return float("nan")
 
 
-def bare_relay(rate_hz: int, duration_s: float) -> list[float]:
+def bare_relay(rate_hz: int, duration_s: float) -> tuple[list[float], float]:
+    """One-way latencies (us) and the producer's plus the relay's CPU (% of one core):
+    the peer for CPU too, since it wakes once per message in each process."""
     with tempfile.TemporaryDirectory() as d:
         a, b = os.path.join(d, "a"), os.path.join(d, "b")
         rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
@@ -155,15 +158,20 @@ def bare_relay(rate_hz: int, duration_s: float) -> list[float]:
         # The producer is its own process, like a device thread is not our GIL's.
         prod = subprocess.Popen([sys.executable, "-c", _PRODUCER, str(rate_hz), str(n), a])
         rx.settimeout(2.0)
+        cpu = float("nan")
         try:
-            while len(lat) < n:
+            data = rx.recv(64)  # the first: both processes are past their start-up
+            cpu0, w0 = _cpu_s(prod.pid) + _cpu_s(relay.pid), time.monotonic()
+            while len(lat) < n - 1:
                 data = rx.recv(64)
                 lat.append((time.monotonic_ns() - struct.unpack("<q", data)[0]) / 1e3)
+            with contextlib.suppress(OSError):  # the producer may be gone already
+                cpu = (_cpu_s(prod.pid) + _cpu_s(relay.pid) - cpu0) / (time.monotonic() - w0)
         except TimeoutError:
             pass
         prod.wait(10)
         relay.wait(5)
-        return lat
+        return lat, cpu * 100
 
 
 DEVICES = {
@@ -290,7 +298,7 @@ def run() -> str:
     overshoot = sleep_overshoot_us()
     rows = []
     for rate in (1000, 8000):
-        bare = bare_relay(rate, DURATION_S)
+        bare, bare_cpu = bare_relay(rate, DURATION_S)
         b50, b99 = statistics.median(bare), _pct(bare, 99)
         for device, label in DEVICES.items():
             dm = daemon_run(rate, DURATION_S, device)
@@ -307,6 +315,7 @@ def run() -> str:
                     f"{dm['taken']} / {dm['dropped']}",
                     f"{dm['cpu']:.1f} % (loop {dm['loop_cpu']:.1f} %, device thread "
                     f"{dm['dev_cpu']:.1f} %)",
+                    f"{bare_cpu:.1f} %",
                     f"{dm['rss']:.0f} MB",
                 ]
             )
@@ -322,7 +331,8 @@ def run() -> str:
         f"a 200 us sleep ends a median {overshoot:.0f} us late on this VM (1 us timer "
         "slack). *Serial pty*: a writer process on a real pty, read by the real pyserial "
         "transport. Bare relay = producer process -> blocking Unix datagram -> relay "
-        "process -> receiver, same rate, same run. The simulator generates its readings "
+        "process -> receiver, same rate, same run; bare CPU is the producer's and the "
+        "relay's, each waking once per message. The simulator generates its readings "
         "in the device thread, so that thread's CPU is the simulator's, not a real "
         "device's read loop. Poses at the client: the newest per coalescing window "
         "(latest wins; the rest are counted as superseded). Readings taken / dropped: "
@@ -340,6 +350,7 @@ def run() -> str:
                 "poses at client",
                 "readings taken / dropped",
                 "daemon CPU (one core)",
+                "bare CPU",
                 "daemon RSS",
             ],
             rows,
