@@ -54,7 +54,7 @@ def prepare_socket_dir(path: str) -> None:
     if parent == fallback_dir():
         _ensure_private_dir(parent)
     elif not os.path.isdir(parent):
-        raise ProtocolError(f"cannot listen on {path}: directory {parent} does not exist")
+        raise ProtocolError(f"socket {path}: directory {parent} does not exist")
 
 
 def parse_hostport(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:

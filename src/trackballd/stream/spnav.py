@@ -40,7 +40,7 @@ from typing import cast
 
 from ..errors import ConfigError, ProtocolError
 from ..geometry import Quat, RigTForm, Vec3
-from .paths import fallback_dir, prepare_socket_dir
+from .paths import prepare_socket_dir
 
 log = logging.getLogger(__name__)
 
@@ -649,13 +649,10 @@ def bind_socket(path: str, mode: int = 0o600) -> socket.socket:
     if len(os.fsencode(path)) > 107:
         raise ConfigError(f"spnav socket path is longer than 107 bytes: {path}")
     parent = os.path.dirname(os.path.abspath(path))
-    if parent == fallback_dir():
-        try:
-            prepare_socket_dir(path)
-        except ProtocolError as e:
-            raise ConfigError(f"spnav socket {path}: {e}") from None
-    if not os.path.isdir(parent):
-        raise ConfigError(f"spnav socket {path}: directory {parent} does not exist")
+    try:
+        prepare_socket_dir(path)
+    except ProtocolError as e:
+        raise ConfigError(f"spnav {e}") from None
     _probe_existing(path)
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
