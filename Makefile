@@ -11,7 +11,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench lint soak system clean
+.PHONY: run test test-kernel bench lint soak system clean
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,15 @@ run: system $(STAMP)
 
 test: system $(STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider
+
+# The kernel tier: the distribution's kernel in QEMU (TCG), uhid virtual devices, the
+# tests in tests/kernel run inside it (docs/architecture.md, "Test tiers").
+# Exit 77 from the runner means it cannot run here (no QEMU or kernel image).
+test-kernel: system $(STAMP)
+	@$(PY) -m compileall -q src tests >/dev/null
+	@python3 scripts/kernel_vm.py --timeout 420 -- $(PY) -m pytest -q -p no:cacheprovider \
+		--color=no tests/kernel; rc=$$?; \
+	if [ $$rc = 77 ]; then echo "test-kernel: SKIPPED (see the reason above)"; exit 0; fi; exit $$rc
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests bench

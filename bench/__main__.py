@@ -24,7 +24,10 @@ def main(argv: list[str]) -> int:
         for m in pkgutil.iter_modules([str(HERE)])
         if m.name.startswith("bench_")
     )
-    wanted = argv or names
+    # Modules with DEFAULT = False (the kernel tier boots a VM) run only when named.
+    wanted = argv or [
+        n for n in names if getattr(importlib.import_module(f"bench.bench_{n}"), "DEFAULT", True)
+    ]
     unknown = sorted(set(wanted) - set(names))
     if unknown:
         print(f"unknown benchmarks {unknown}; have {names}", file=sys.stderr)

@@ -3,14 +3,16 @@
 # are missing, and only when we may (root with apt-get). Anything it cannot
 # install is reported; the tests that need it skip with that reason.
 set -u
-pkgs=(xvfb xauth libegl1 libgl1-mesa-dri libglx-mesa0 libspnav0 libspnav-dev gcc python3-venv)
+pkgs=(xvfb xauth libegl1 libgl1-mesa-dri libglx-mesa0 libspnav0 libspnav-dev gcc python3-venv
+  # the kernel tier (make test-kernel): a real kernel under QEMU, booted from a busybox initramfs
+  qemu-system-x86 linux-image-amd64 busybox-static)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 ((${#missing[@]} == 0)) && exit 0
 if [ "$(id -u)" != 0 ] || ! command -v apt-get >/dev/null; then
-  echo "bootstrap-system: missing ${missing[*]} (not root or no apt-get); GL/X/spnav tests will skip" >&2
+  echo "bootstrap-system: missing ${missing[*]} (not root or no apt-get); GL/X/spnav/kernel tests will skip" >&2
   exit 0
 fi
 echo "bootstrap-system: installing ${missing[*]}" >&2

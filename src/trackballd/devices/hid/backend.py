@@ -31,9 +31,11 @@ with backoff and `connected`.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import logging
 import os
 import re
+import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from typing import Any, Protocol, cast
@@ -73,13 +75,17 @@ class HidApi(Protocol):
 
 
 def load_hidapi() -> HidApi:
+    # The hidapi wheel ships two modules: `hid` is its libusb backend (USB only, and it
+    # detaches the kernel's driver) and, on Linux, `hidraw` is its hidraw backend, which
+    # sees what the kernel sees (USB, Bluetooth, I2C, uhid) as /dev/hidrawN.
+    name = "hidraw" if sys.platform.startswith("linux") else "hid"
     try:
-        import hid
+        module = importlib.import_module(name)
     except ImportError as e:  # the wheel is missing, or libhidapi is
         raise DeviceError(
-            f"hidapi is not usable ({e}); install it with 'pip install hidapi'"
+            f"hidapi's {name} module is not usable ({e}); install it with 'pip install hidapi'"
         ) from e
-    return cast("HidApi", hid)
+    return cast("HidApi", module)
 
 
 def is_pointer_usage(page: int, usage: int) -> bool:
@@ -205,7 +211,7 @@ def handle_descriptor(handle: Any) -> bytes | None:
     if get is None:
         return None
     try:
-        data = bytes(get(MAX_DESCRIPTOR))
+        data = bytes(get())  # cython-hidapi's method takes no size: it asks for the maximum
     except (OSError, ValueError, TypeError):
         return None
     return data or None
