@@ -53,7 +53,13 @@ def _pump(d: DaemonProc) -> None:
         d._log_cv.notify_all()
 
 
-def start_daemon(tmp_path: Path, config_text: str, *args: str, record: bool = False) -> DaemonProc:
+def start_daemon(
+    tmp_path: Path,
+    config_text: str,
+    *args: str,
+    record: bool = False,
+    start_timeout: float = 10.0,
+) -> DaemonProc:
     cfg = tmp_path / "config.toml"
     cfg.write_text(config_text)
     sock = tmp_path / "tb.sock"
@@ -71,7 +77,7 @@ def start_daemon(tmp_path: Path, config_text: str, *args: str, record: bool = Fa
     d = DaemonProc(proc, sock, cfg, rec)
     threading.Thread(target=_pump, args=(d,), daemon=True).start()
     try:
-        d.wait_log("running:")
+        d.wait_log("running:", start_timeout)
     except BaseException:
         proc.kill()  # a daemon that never came up must not outlive the test
         proc.wait(10)

@@ -44,7 +44,8 @@ def _wait(client: PoseClient, cond, timeout: float, what: str):
 def test_daemon_streams_survives_unplug_and_keeps_the_pose(make_uhid, tmp_path) -> None:
     uh = make_uhid(M90)
     uh.create()
-    d = start_daemon(tmp_path, "", "--device", URL)
+    # Python starts ~10x slower under TCG: allow the daemon a minute to come up.
+    d = start_daemon(tmp_path, "", "--device", URL, start_timeout=120)
     try:
         with PoseClient(d.socket, backoff_s=(0.02, 0.2)) as client:
             client.connect(timeout=60)
