@@ -20,6 +20,7 @@ import logging
 import sys
 from typing import Any
 
+from ..devices.hid.backend import BACKEND_MODULES, DEFAULT_BACKEND
 from ..devices.hid.decoder import KIND_LABELS, HidDecoder
 from ..devices.hid.descriptor import ReportDescriptor
 from ..devices.hid.profiles import get_profile, profile_for
@@ -42,6 +43,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--all", action="store_true", help="list every HID device, not only pointers")
     p.add_argument("--json", action="store_true", help="one JSON object per device")
+    p.add_argument(
+        "--backend",
+        choices=sorted(BACKEND_MODULES),
+        default=DEFAULT_BACKEND,
+        help=f"which hidapi backend to list with (default {DEFAULT_BACKEND}: /dev/hidraw* "
+        "nodes on any bus; libusb: USB only, see docs/devices.md)",
+    )
+    p.add_argument(
+        "--udev-rules",
+        action="store_true",
+        help="print the udev rule file that lets the user at the seat open pointing devices "
+        "(install: trackballd devices --udev-rules | sudo tee "
+        "/etc/udev/rules.d/70-trackballd.rules)",
+    )
     p.set_defaults(func=run_devices)
 
     d = sub.add_parser(
@@ -82,9 +97,19 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_devices(args: argparse.Namespace) -> int:
-    from ..devices.hid.backend import UDEV_RULE_PATH, inspect_devices, udev_rule_line
+    from ..devices.hid.backend import (
+        UDEV_RULE_INSTALL,
+        hidapi_version,
+        inspect_devices,
+        udev_rule_line,
+        udev_rules_text,
+    )
 
-    found = inspect_devices(pointing_only=not args.all)
+    if args.udev_rules:
+        sys.stdout.write(udev_rules_text())
+        return 0
+    found = inspect_devices(pointing_only=not args.all, backend=args.backend)
+    entries = [i.entry for i in found]
     if args.json:
         for i in found:
             c = i.classification
@@ -94,7 +119,10 @@ def run_devices(args: argparse.Namespace) -> int:
                         "vid": f"{i.entry.vid:04x}",
                         "pid": f"{i.entry.pid:04x}",
                         "name": i.entry.name,
+                        "backend": i.entry.backend,
                         "path": i.entry.path,
+                        "interface": i.entry.interface,
+                        "parent": i.entry.parent,
                         "serial": i.entry.serial,
                         "url": i.url,
                         "kind": c.kind if c else "unknown",
@@ -102,42 +130,56 @@ def run_devices(args: argparse.Namespace) -> int:
                         "descriptor": i.descriptor_source,
                         "can_open": i.openable,
                         "problem": i.problem,
+                        "note": i.note,
                     }
                 )
             )
         return 0
+    backend = f"hidapi {hidapi_version(args.backend)}, {args.backend} backend"
     if not found:
         what = "HID devices" if args.all else "HID pointing devices"
-        print(f"No {what} found.")
-        print(
-            "  hidapi lists /dev/hidraw* nodes; none is visible here. Is a device plugged in, "
-            "and is this a machine (not a container) with the hidraw driver?"
-        )
+        print(f"No {what} found ({backend}).")
+        if args.backend == "hidraw":
+            print(
+                "  The hidraw backend lists /dev/hidraw* nodes; none is visible here. Is a "
+                "device plugged in, and is this a machine (not a container) with the hidraw "
+                "driver?"
+            )
         return 0
-    print(f"{len(found)} HID {'device' if len(found) == 1 else 'devices'}:")
+    print(f"{len(found)} HID {'device' if len(found) == 1 else 'devices'} ({backend}):")
     denied = False
     for i in found:
         e, c = i.entry, i.classification
         kind = KIND_LABELS.get(c.kind, c.kind) if c else "unknown (descriptor not readable)"
         print(f"  {e.vidpid}  {e.name}")
-        print(f"      path:   {e.path}" + (f"  serial: {e.serial}" if e.serial else ""))
+        iface = f"  interface: {e.interface}" if e.interface >= 0 else ""
+        print(
+            f"      path:   {e.path}  [{e.backend}]{iface}"
+            + (f"  serial: {e.serial}" if e.serial else "")
+        )
         print(f"      url:    {i.url}")
         print(f"      kind:   {kind}" + (f"  ({c.summary()})" if c and c.applications else ""))
         if c is not None:
             print(f"      fields: {', '.join(c.fields()) or '-'}  [{i.descriptor_source}]")
+        if i.note:
+            print(f"      note:   {i.note}")
         if i.openable:
             print("      open:   yes" + (f" (but {i.problem})" if i.problem else ""))
         else:
-            denied = denied or "permission" in i.problem
+            denied = denied or "permission" in i.problem or "libusb could not" in i.problem
             print(f"      open:   no: {i.problem}")
-            if "permission" in i.problem:
-                print(f"      fix:    {udev_rule_line(e)}")
+            if "permission" in i.problem or "libusb could not" in i.problem:
+                print(f"      fix:    {udev_rule_line(e, entries)}")
     if denied:
         print()
-        print(f"To let your user open HID pointing devices, install {UDEV_RULE_PATH}:")
-        print(f"  sudo install -m 0644 {UDEV_RULE_PATH} /etc/udev/rules.d/")
+        print("To let your user open HID pointing devices, install trackballd's udev rule:")
+        print(f"  {UDEV_RULE_INSTALL}")
         print("  sudo udevadm control --reload-rules && sudo udevadm trigger")
-        print("For a device the rule does not cover, add its 'fix:' line to that file.")
+        print(
+            "For a device the rule does not cover, add its 'fix:' line to that file, before "
+            "its 'Your devices' line. Without systemd-logind, use GROUP=\"input\", "
+            'MODE="0660" instead of TAG+="uaccess".'
+        )
     return 0
 
 

@@ -1,4 +1,7 @@
-"""A stand-in for the `hid` module (hidapi) at the hardware boundary.
+"""A stand-in for the `hidraw` module (hidapi's Linux backend) at the hardware boundary.
+
+Every method the fake implements has the real `hidraw.device`'s signature
+(test_fake_has_the_real_signatures checks it with inspect.signature).
 
 These machines have no HID devices and no /dev/uhid, so this fake plays the
 part of the kernel + hidapi: it enumerates devices (one dict per top-level
@@ -11,6 +14,8 @@ when the node goes away.
 
 from __future__ import annotations
 
+import os
+import select
 import threading
 from collections import deque
 from dataclasses import dataclass, field
@@ -55,13 +60,12 @@ def from_recording(rel: str, path: str, usages: list[tuple[int, int]], **kw: obj
         descriptor=d.descriptor,
         reports=[e.data for e in d.events],
         usages=usages,
-        product=d.name,
-        **kw,  # type: ignore[arg-type]
+        **{"product": d.name, **kw},  # type: ignore[arg-type]
     )
 
 
 class FakeApi:
-    """Module-like: `enumerate()` and `device()`, as `import hid` provides."""
+    """Module-like: `enumerate()` and `device()`, as `import hidraw` provides."""
 
     def __init__(self, devices: list[FakeDevice]) -> None:
         self.devices = devices
@@ -117,12 +121,12 @@ class FakeHandle:
         self.nonblocking = bool(v)
         return 0
 
-    def get_report_descriptor(self, max_length: int = 4096) -> list[int]:
+    def get_report_descriptor(self) -> list[int]:
         if self.dev is None:
             raise ValueError("not open")
         if not self.dev.descriptor_via_hidapi:
             raise OSError("get_report_descriptor failed")
-        return list(self.dev.descriptor[:max_length])
+        return list(self.dev.descriptor[:4096])  # HID_API_MAX_REPORT_DESCRIPTOR_SIZE
 
     def read(self, max_length: int, timeout_ms: int = 0) -> list[int]:
         d = self.dev
@@ -162,3 +166,38 @@ class FakeClock:
         self.t += int(seconds * 1e9)
         if self.on_sleep is not None:
             self.on_sleep(len(self.sleeps))
+
+
+class FifoHandle(FakeHandle):
+    """A handle on a real FIFO standing in for a hidraw node: the backend finds its fd in
+    /proc/self/fd and polls it, as it does hidapi's fd on a real node. One write of a
+    report is one read."""
+
+    def __init__(self, api: FakeApi) -> None:
+        super().__init__(api)
+        self.fd: int | None = None
+
+    def open_path(self, path: bytes) -> None:
+        super().open_path(path)
+        self.fd = os.open(path.decode(), os.O_RDWR | os.O_NONBLOCK)
+
+    def read(self, max_length: int, timeout_ms: int = 0) -> list[int]:
+        if self.fd is None:
+            raise ValueError("not open")
+        if timeout_ms > 0:
+            select.select([self.fd], [], [], timeout_ms / 1000)
+        try:
+            return list(os.read(self.fd, max_length))
+        except BlockingIOError:
+            return []
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+        super().close()
+
+
+class FifoApi(FakeApi):
+    def device(self) -> FakeHandle:
+        return FifoHandle(self)

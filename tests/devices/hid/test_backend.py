@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 import struct
 import threading
 
@@ -14,7 +13,7 @@ from trackballd.devices.readings import DeviceStatus, MultiAxis, RelativeMotion,
 from trackballd.devices.urls import open_url, parse_device_url
 from trackballd.errors import DeviceError, DeviceLost, UnsupportedDevice
 
-from .fakehid import DATA, FakeApi, FakeClock, FakeDevice, from_recording
+from .fakehid import FakeApi, FakeClock, FakeDevice, from_recording
 
 MOUSE_USAGES = [(0x01, 0x02)]
 
@@ -125,7 +124,7 @@ def test_open_by_path_serial_index_and_profile():
 
 def test_open_url_goes_through_the_url_registry(monkeypatch):
     api = FakeApi([anton()])
-    monkeypatch.setattr(B, "load_hidapi", lambda: api)
+    monkeypatch.setattr(B, "load_hidapi", lambda backend="hidraw": api)
     d = open_url("hid://1130:3101")
     assert isinstance(d, B.HidDevice) and d.info.device_id == "hid://1130:3101"
     d.open()
@@ -228,8 +227,12 @@ def test_descriptor_from_sysfs_then_boot_fallback(tmp_path):
     d.open()
     assert d.descriptor_source == "sysfs" and d.info.kind == "absolute"
     d.close()
-    # No descriptor anywhere: a device enumerating as a mouse is read as a boot mouse.
-    d = B.HidDevice(B.Selector(path="/dev/hidraw3"), "s", api=api, sysfs_root=str(tmp_path / "no"))
+    # No descriptor anywhere: even a mouse is refused (it is in report protocol) ...
+    sel = B.Selector(path="/dev/hidraw3")
+    with pytest.raises(UnsupportedDevice, match="boot=1"):
+        B.HidDevice(sel, "s", api=api, sysfs_root=str(tmp_path / "no")).open()
+    # ... unless ?boot=1 says it sends the boot layout.
+    d = B.HidDevice(sel, "s", api=api, sysfs_root=str(tmp_path / "no"), boot=True)
     d.open()
     assert d.descriptor_source == "boot"
     dev.pending.append(bytes([0b1, 3, 0xFD]))
@@ -260,7 +263,7 @@ def test_open_failure_names_the_udev_rule(monkeypatch, tmp_path):
     dev = anton(path=str(node), openable=False)
     # As root every node is accessible; pretend to be a user without the udev rule.
     monkeypatch.setattr(B.os, "access", lambda p, m: False)
-    with pytest.raises(DeviceError, match=r"permission denied on .*70-trackballd.rules"):
+    with pytest.raises(DeviceError, match=r"permission denied on .*root:root 0600.*udev-rules"):
         B.HidDevice(B.Selector(path=str(node)), "p", api=FakeApi([dev])).open()
 
 
@@ -311,19 +314,3 @@ def test_reader_thread_stops_promptly():
     src.stop()
     t.join(5)
     assert not t.is_alive()
-
-
-def test_udev_rule_file_covers_the_profiles_and_matches_the_printed_fix():
-    from trackballd.devices.hid.profiles import BUILTIN_PROFILES
-
-    rules = (DATA.parents[2] / B.UDEV_RULE_PATH).read_text()
-    body = [ln for ln in rules.splitlines() if ln.strip() and not ln.startswith("#")]
-    assert body[0].startswith('ACTION=="remove"') and body[-1] == 'LABEL="trackballd_end"'
-    assert all('TAG+="uaccess"' in ln for ln in body if "KERNELS" in ln or "ATTRS" in ln)
-    ids = {
-        (int(v, 16), int(p, 16))
-        for v, p in re.findall(r'KERNELS=="\*:([0-9A-F]{4}):([0-9A-F]{4})\.\*"', rules)
-    }
-    assert ids == {i for p in BUILTIN_PROFILES for i in p.ids}
-    line = B.udev_rule_line(B.HidEntry(path="/dev/hidraw0", vid=0x256F, pid=0xC635))
-    assert line.split(", ", 1)[1] in rules  # the printed fix has the file's form

@@ -193,7 +193,7 @@ def test_devices_lists_kind_fields_and_the_fix(capsys, monkeypatch, tmp_path):
     syn = "recordings/synaptics_touchpad_06cb_7f28_lenovo_legion5.hid"
     denied = from_recording(syn, str(node), [(1, 2), (0x0D, 5)], openable=False)
     api = FakeApi([ok, denied])
-    monkeypatch.setattr(B, "load_hidapi", lambda: api)
+    monkeypatch.setattr(B, "load_hidapi", lambda backend="hidraw": api)
     real_access = os.access
     monkeypatch.setattr(B.os, "access", lambda p, m: False if p == str(node) else real_access(p, m))
     assert main(["devices"]) == 0
@@ -203,8 +203,12 @@ def test_devices_lists_kind_fields_and_the_fix(capsys, monkeypatch, tmp_path):
     assert "url:    hid://1130:3101" in out
     assert "open:   yes" in out
     assert f"open:   no: permission denied on {node}" in out
-    assert 'KERNELS=="*:06CB:7F28.*", TAG+="uaccess"' in out
-    assert "sudo install -m 0644 config/70-trackballd.rules /etc/udev/rules.d/" in out
+    assert 'DEVPATH=="*/????:06CB:7F28.????/hidraw/hidraw*", TAG+="uaccess"' in out
+    assert "trackballd devices --udev-rules | sudo tee /etc/udev/rules.d/70-trackballd.rules" in out
+    assert "[hidraw]" in out and "hidraw backend" in out
+    assert "join" not in out and "group that owns" not in out
+    assert main(["devices", "--udev-rules"]) == 0
+    assert capsys.readouterr().out == B.udev_rules_text()
     assert main(["devices", "--json"]) == 0
     rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert [(r["vid"], r["kind"], r["can_open"]) for r in rows] == [

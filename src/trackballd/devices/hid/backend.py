@@ -7,37 +7,70 @@ URLs (`devices/urls.py`; options after `?`, unknown ones are rejected):
     hid://path/<hidapi path>      any hidapi path, percent-encoded
     hid://profile/NAME            the first device a built-in profile names (profiles.py)
 
-    ?index=N      the N-th (0-based) of several matching devices, in path order
+    ?index=N      the N-th (0-based) of several matching devices, by interface then hidraw minor
+    ?interface=N  the one on USB interface N
     ?profile=NAME|none            force a profile, or none (default: by VID:PID)
     ?partial=1    open a device classified unsupported and decode its standard reports
     ?boot=1       decode as a boot-protocol mouse, ignoring the descriptor
+    ?backend=hidraw|libusb        which of the hidapi wheel's two Linux modules (default hidraw)
 
-The hidapi module is reached only through the two calls the `HidApi` protocol
-names (`enumerate()`, `device()`), so tests drive this code with a fake at
-the hardware boundary. The report descriptor comes from hidapi's
-`get_report_descriptor` when it has one, else from
-`/sys/class/hidraw/hidrawN/device/report_descriptor`, else, for a device that
-enumerates as a mouse, the boot-protocol layout is assumed.
+Backends. The `hidapi` wheel ships two Python modules on Linux: `hidraw`
+(hidapi's linux/hid.c: /dev/hidrawN nodes, every bus the kernel's hid-core
+drives: USB, Bluetooth, I2C, uhid) and `hid` (hidapi's libusb/hid.c: USB only,
+paths like `1-2:1.0`, and it detaches the kernel's usbhid driver from the
+interface while it holds it; `ldd hid.cpython-*.so` shows libusb). `hidraw` is
+the default; `?backend=libusb` is a deliberate choice for a USB device that
+should be trackballd's alone (the desktop stops seeing it while trackballd
+holds it), and needs /dev/bus/usb access (docs/devices.md). Elsewhere `hid` is
+the platform's native backend.
 
-`read()` blocks up to the timeout for the first report, then drains every
+hidapi is not thread-safe (libusb/hidapi#583: its global error string is freed
+and replaced by concurrent calls), so every call into it goes through
+`HIDAPI_LOCK`, a FIFO lock shared by all devices. A read that waits does not
+hold it: with the hidraw backend the node's fd (found in /proc/self/fd when the
+handle opens it) is polled outside the lock and only the non-blocking drain
+takes the lock; without an fd (libusb) the wait is cut into `READ_SLICE_MS`
+slices, so another device's open or enumeration waits at most one slice.
+
+The report descriptor comes from hidapi's `get_report_descriptor()` (no
+argument: cython-hidapi reads up to HID_API_MAX_REPORT_DESCRIPTOR_SIZE), else
+from `/sys/class/hidraw/hidrawN/device/report_descriptor`. Without one the
+device is refused unless `?boot=1` says it is a boot-protocol mouse: devices
+start in report protocol (HID 1.11 section 7.2.6) and nothing here switches
+them, so a report-protocol mouse read with the boot layout is garbage.
+
+`read()` waits up to the timeout for the first report, then drains every
 pending one without blocking (PySpaceMouse #57: a reader that takes one report
 per wake-up falls minutes behind) and coalesces them (`decoder.coalesce`):
 relative motion is summed, absolute values keep the newest, and button or
 touch changes are kept in order. A failing read means the device is gone:
 `DeviceLost`, which `ReconnectingSource` turns into `lost`, re-enumeration
-with backoff and `connected`.
+with backoff and `connected`. The kernel keeps at most `report_buffer` reports
+per open hidraw file and drops new ones when full: `report_buffer` and the
+`reports` count let `ReconnectingSource` drain often enough.
+
+Logitech receivers driven by the kernel's hid-logitech-dj: each paired device is
+a child HID device (product id = its wireless id, e.g. 046d:1028 for an M570)
+whose hidraw node carries the input; the receiver's own mouse interface stays
+silent. Children are found through sysfs, listed as pointers of their own, and
+opening the receiver (hid://046d:c52b) opens its child pointer, saying so.
 """
 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import logging
 import os
 import re
+import select
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from typing import Any, Protocol, cast
-from urllib.parse import unquote
+from urllib.parse import quote, unquote
 
 from ...errors import DescriptorError, DeviceError, DeviceLost, ReportError, UnsupportedDevice
 from ..base import Clock, SystemClock
@@ -51,35 +84,93 @@ from .profiles import VENDOR_POINTER_PAGES, Profile, get_profile, profile_for
 log = logging.getLogger(__name__)
 
 UDEV_RULE_PATH = "config/70-trackballd.rules"
+UDEV_RULE_INSTALL = (
+    "trackballd devices --udev-rules | sudo tee /etc/udev/rules.d/70-trackballd.rules"
+)
 SYSFS_HIDRAW = "/sys/class/hidraw"
 MAX_DESCRIPTOR = 4096  # HID_MAX_DESCRIPTOR_SIZE
-URL_OPTIONS = ("index", "profile", "partial", "boot")
+URL_OPTIONS = ("index", "interface", "profile", "partial", "boot", "backend")
+
+LINUX = sys.platform.startswith("linux")
+# backend name -> the hidapi wheel's Python module that implements it.
+BACKEND_MODULES: dict[str, str] = (
+    {"hidraw": "hidraw", "libusb": "hid"} if LINUX else {"native": "hid"}
+)
+DEFAULT_BACKEND = "hidraw" if LINUX else "native"
+# Reports one open file can hold before new ones are dropped. hidraw: a ring of
+# HIDRAW_BUFFER_SIZE = 64 slots, one kept empty (drivers/hid/hidraw.c, hidraw_report_event
+# skips the reader when new_head == tail); hidapi's libusb backend queues 30 and then drops
+# the oldest (libusb/hid.c, read_callback).
+REPORT_BUFFER: dict[str, int] = {"hidraw": 63, "libusb": 30, "native": 30}
+READ_SLICE_MS = 5  # longest hold of HIDAPI_LOCK by a waiting read without a pollable fd
+
+
+class FairLock:
+    """A FIFO (ticket) lock: `threading.Lock` is not fair, and a reader that releases and
+    re-acquires it in a loop would otherwise keep every other device out."""
+
+    def __init__(self) -> None:
+        self._cv = threading.Condition(threading.Lock())
+        self._next = 0
+        self._serving = 0
+
+    def __enter__(self) -> None:
+        with self._cv:
+            ticket = self._next
+            self._next += 1
+            while ticket != self._serving:
+                self._cv.wait()
+
+    def __exit__(self, *exc: object) -> None:
+        with self._cv:
+            self._serving += 1
+            self._cv.notify_all()
+
+
+HIDAPI_LOCK = FairLock()
+"""Every call into hidapi (enumerate, open, read, get_report_descriptor, close) holds this."""
 
 
 class HidHandle(Protocol):
-    """The part of `hid.device` we use."""
+    """The part of `hidraw.device` / `hid.device` we use (cython-hidapi's signatures)."""
 
     def open_path(self, path: bytes) -> None: ...
     def set_nonblocking(self, v: int) -> int: ...
     def read(self, max_length: int, timeout_ms: int = 0) -> list[int]: ...
+    def get_report_descriptor(self) -> list[int]: ...
     def close(self) -> None: ...
 
 
 class HidApi(Protocol):
-    """The part of the `hid` module (hidapi) we use."""
+    """The part of the `hidraw` / `hid` module (hidapi) we use."""
 
     def enumerate(self, vendor_id: int = 0, product_id: int = 0) -> list[dict[str, Any]]: ...
     def device(self) -> HidHandle: ...
 
 
-def load_hidapi() -> HidApi:
-    try:
-        import hid
-    except ImportError as e:  # the wheel is missing, or libhidapi is
+def load_hidapi(backend: str = DEFAULT_BACKEND) -> HidApi:
+    """The hidapi module of a backend (see the module docstring)."""
+    mod = BACKEND_MODULES.get(backend)
+    if mod is None:
         raise DeviceError(
-            f"hidapi is not usable ({e}); install it with 'pip install hidapi'"
+            f"unknown HID backend {backend!r}; this platform has {', '.join(BACKEND_MODULES)}"
+        )
+    try:
+        api = importlib.import_module(mod)
+    except ImportError as e:  # the wheel is missing, or a library it links
+        raise DeviceError(
+            f"hidapi's {backend} backend (Python module {mod!r} of the hidapi wheel) is not "
+            f"usable ({e}); install it with 'pip install hidapi'"
         ) from e
-    return cast("HidApi", hid)
+    return cast("HidApi", api)
+
+
+def hidapi_version(backend: str = DEFAULT_BACKEND) -> str:
+    try:
+        api: Any = load_hidapi(backend)
+        return str(api.version_str())
+    except (DeviceError, AttributeError):
+        return "?"
 
 
 def is_pointer_usage(page: int, usage: int) -> bool:
@@ -88,6 +179,15 @@ def is_pointer_usage(page: int, usage: int) -> bool:
     if page == U.PAGE_GENERIC_DESKTOP:
         return usage in (0x01, 0x02, 0x08)
     return page == U.PAGE_DIGITIZER or page in VENDOR_POINTER_PAGES
+
+
+_HIDRAW = re.compile(r"^/dev/(hidraw(\d+))$")
+_HID_DEV = re.compile(r"^[0-9A-Fa-f]{4}:([0-9A-Fa-f]{4}):([0-9A-Fa-f]{4})\.[0-9A-Fa-f]{4}$")
+
+
+def hidraw_minor(path: str) -> int | None:
+    m = _HIDRAW.match(path)
+    return int(m.group(2)) if m else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,6 +202,9 @@ class HidEntry:
     product: str = ""
     interface: int = -1
     usages: tuple[tuple[int, int], ...] = ()
+    backend: str = DEFAULT_BACKEND
+    parent: str = ""  # "vvvv:pppp" of the HID device this one hangs off (hid-logitech-dj)
+    hid_name: str = ""  # the kernel's name for it (HID_NAME), when sysfs has one
 
     @property
     def vidpid(self) -> str:
@@ -109,10 +212,12 @@ class HidEntry:
 
     @property
     def name(self) -> str:
+        if self.parent and self.hid_name:
+            return self.hid_name  # hidapi names a receiver's child after the receiver
         parts = [p for p in (self.manufacturer.strip(), self.product.strip()) if p]
         if len(parts) == 2 and parts[1].startswith(parts[0]):
             parts = parts[1:]
-        return " ".join(parts) or f"HID device {self.vidpid}"
+        return " ".join(parts) or self.hid_name or f"HID device {self.vidpid}"
 
     @property
     def is_pointer(self) -> bool:
@@ -121,6 +226,13 @@ class HidEntry:
     @property
     def is_mouse(self) -> bool:
         return (U.PAGE_GENERIC_DESKTOP, 0x02) in self.usages
+
+    @property
+    def order(self) -> tuple[int, int, str]:
+        """How several nodes of one device are numbered (?index=N): interface, then the
+        hidraw minor as a number (/dev/hidraw9 before /dev/hidraw10), then the path."""
+        minor = hidraw_minor(self.path)
+        return (self.interface, -1 if minor is None else minor, self.path)
 
 
 def _text(v: Any) -> str:
@@ -131,14 +243,47 @@ def _text(v: Any) -> str:
     return str(v)
 
 
-def enumerate_devices(api: HidApi | None = None, *, pointing_only: bool = True) -> list[HidEntry]:
-    """HID devices, one per path, sorted by VID:PID, serial and path.
+def sysfs_hid_device(path: str, sysfs_root: str = SYSFS_HIDRAW) -> tuple[str, str]:
+    """(parent "vvvv:pppp", HID_NAME) of a hidraw node, from sysfs; ("", "") when unknown.
+
+    /sys/class/hidraw/hidrawN/device is the node's HID device; when that device's
+    own parent is a HID device too (hid-logitech-dj's children hang off the
+    receiver's), the node belongs to a paired device, not to the receiver."""
+    m = _HIDRAW.match(path)
+    if not m:
+        return "", ""
+    dev = os.path.join(sysfs_root, m.group(1), "device")
+    name = ""
+    with (
+        contextlib.suppress(OSError, UnicodeDecodeError),
+        open(os.path.join(dev, "uevent"), encoding="utf-8") as f,
+    ):
+        for line in f:
+            if line.startswith("HID_NAME="):
+                name = line.split("=", 1)[1].strip()
+    parent = ""
+    with contextlib.suppress(OSError):
+        up = _HID_DEV.match(os.path.basename(os.path.dirname(os.path.realpath(dev))))
+        if up:
+            parent = f"{up.group(1)}:{up.group(2)}".lower()
+    return parent, name
+
+
+def enumerate_devices(
+    api: HidApi | None = None,
+    *,
+    pointing_only: bool = True,
+    backend: str = DEFAULT_BACKEND,
+    sysfs_root: str = SYSFS_HIDRAW,
+) -> list[HidEntry]:
+    """HID devices, one per path, sorted by VID:PID, serial and `HidEntry.order`.
 
     hidapi on Linux lists each top-level collection of a device as its own entry
     with the same path; they are merged here."""
-    api = api or load_hidapi()
+    api = api or load_hidapi(backend)
     try:
-        raw = api.enumerate()
+        with HIDAPI_LOCK:
+            raw = api.enumerate()
     except Exception as e:  # hidapi raises plain exceptions on enumeration failures
         raise DeviceError(f"cannot enumerate HID devices: {e}") from e
     merged: dict[str, HidEntry] = {}
@@ -150,6 +295,7 @@ def enumerate_devices(api: HidApi | None = None, *, pointing_only: bool = True) 
         known = merged.get(path)
         if known is None:
             iface = d.get("interface_number")
+            parent, hid_name = sysfs_hid_device(path, sysfs_root)
             merged[path] = HidEntry(
                 path=path,
                 vid=int(d.get("vendor_id") or 0),
@@ -159,31 +305,134 @@ def enumerate_devices(api: HidApi | None = None, *, pointing_only: bool = True) 
                 product=_text(d.get("product_string")),
                 interface=int(iface) if iface is not None else -1,
                 usages=(usage,),
+                backend=backend,
+                parent=parent,
+                hid_name=hid_name,
             )
         elif usage not in known.usages:
             merged[path] = replace(known, usages=(*known.usages, usage))
-    out = sorted(merged.values(), key=lambda e: (e.vid, e.pid, e.serial, e.path))
+    out = sorted(merged.values(), key=lambda e: (e.vid, e.pid, e.serial, e.order))
     if pointing_only:
         out = [e for e in out if e.is_pointer]
     return out
 
 
+def quote_serial(serial: str) -> str:
+    """A serial number as it goes into a hid:// URL (parse_hid_url decodes it again)."""
+    return quote(serial, safe="")
+
+
 def entry_url(entry: HidEntry, entries: Iterable[HidEntry]) -> str:
     """The URL that names this device again after a replug (its stable id)."""
+    opt = "" if entry.backend == DEFAULT_BACKEND else f"backend={entry.backend}"
+
+    def url(base: str, *more: str) -> str:
+        q = "&".join(o for o in (*more, opt) if o)
+        return base + (f"?{q}" if q else "")
+
     same = [e for e in entries if (e.vid, e.pid) == (entry.vid, entry.pid)]
+    if entry.is_pointer and len(same) > 1:
+        same = [e for e in same if e.is_pointer] or same  # opening by VID:PID prefers these
     if entry.serial and sum(1 for e in same if e.serial == entry.serial) == 1:
-        return f"hid://{entry.vidpid}:{entry.serial}"
+        return url(f"hid://{entry.vidpid}:{quote_serial(entry.serial)}")
     if len(same) <= 1:
-        return f"hid://{entry.vidpid}"
-    return f"hid://{entry.vidpid}?index={same.index(entry)}"
+        return url(f"hid://{entry.vidpid}")
+    if entry.interface >= 0 and sum(1 for e in same if e.interface == entry.interface) == 1:
+        return url(f"hid://{entry.vidpid}", f"interface={entry.interface}")
+    return url(f"hid://{entry.vidpid}", f"index={same.index(entry)}")
 
 
-def udev_rule_line(entry: HidEntry) -> str:
-    """A udev rule granting the seat user this one device (matches any bus)."""
-    return f'SUBSYSTEM=="hidraw", KERNELS=="*:{entry.vid:04X}:{entry.pid:04X}.*", TAG+="uaccess"'
+def udev_rule_line(entry: HidEntry, entries: Iterable[HidEntry] = ()) -> str:
+    """A udev rule granting the seat user this one device's node, and nothing else.
+
+    KERNELS would match any ancestor: `KERNELS=="*:046D:C52B.*"` also grants every
+    keyboard paired with that receiver (their hidraw nodes hang below it). DEVPATH
+    with `?` wildcards names the node's own HID device; a USB interface number is
+    added when the device has other interfaces (a receiver's or a gaming mouse's
+    keyboard interface)."""
+    if entry.backend == "libusb":
+        return (
+            f'SUBSYSTEM=="usb", ENV{{DEVTYPE}}=="usb_device", ATTR{{idVendor}}=="{entry.vid:04x}", '
+            f'ATTR{{idProduct}}=="{entry.pid:04x}", TAG+="uaccess"'
+        )
+    hid = f"????:{entry.vid:04X}:{entry.pid:04X}.????/hidraw/hidraw*"
+    others = [
+        e for e in entries if (e.vid, e.pid) == (entry.vid, entry.pid) and e.path != entry.path
+    ]
+    if not entry.parent and entry.interface >= 0 and others:
+        return f'SUBSYSTEM=="hidraw", DEVPATH=="*.{entry.interface}/{hid}", TAG+="uaccess"'
+    return f'SUBSYSTEM=="hidraw", DEVPATH=="*/{hid}", TAG+="uaccess"'
 
 
-_HIDRAW = re.compile(r"^/dev/(hidraw\d+)$")
+# Paired devices of Logitech receivers known to be pointers: (wireless id, name). Their
+# hidraw node hangs below the receiver's HID++ interface, which is not boot-mouse class.
+RECEIVER_POINTERS: tuple[tuple[int, int, str], ...] = (
+    (0x046D, 0x1028, "Logitech M570 trackball (Unifying; tests/data/hid)"),
+)
+
+
+def udev_rules_text() -> str:
+    """config/70-trackballd.rules, also printed by `trackballd devices --udev-rules` (the
+    file itself is not in the installed package)."""
+    from .profiles import BUILTIN_PROFILES
+
+    def hidraw_line(vid: int, pid: int) -> str:
+        return udev_rule_line(HidEntry(path="", vid=vid, pid=pid, backend="hidraw"))
+
+    ids = sorted({i for p in BUILTIN_PROFILES for i in p.ids})
+    lines = [
+        "# trackballd: let the user at the seat open pointing devices (hidraw nodes), and",
+        "# nothing else. Generated by `trackballd devices --udev-rules`; install it with",
+        f"#   {UDEV_RULE_INSTALL}",
+        "#   sudo udevadm control --reload-rules && sudo udevadm trigger",
+        '# then replug the device. `trackballd devices` says "open: yes" when it worked.',
+        "#",
+        '# hidraw nodes are root:root 0600: there is no group to join. TAG+="uaccess" makes',
+        "# systemd-logind give the locally logged-in user an ACL on the node;",
+        "# 73-seat-late.rules acts on the tag, so this file must sort before it (hence 70-).",
+        '# Without logind use GROUP="input", MODE="0660" instead of TAG+="uaccess".',
+        "# Only pointing devices are matched, on purpose: a keyboard's hidraw node carries",
+        '# its raw key reports. DEVPATH names the node\'s own HID device ("?" is one',
+        '# character): KERNELS=="*:VVVV:PPPP.*" would match any ancestor, so a receiver\'s',
+        "# line would also grant every keyboard paired with it.",
+        "#",
+        "# For another device `trackballd devices` prints a line to add below.",
+        "",
+        'ACTION=="remove", GOTO="trackballd_end"',
+        'SUBSYSTEM=="tty", GOTO="trackballd_serial"',
+        'SUBSYSTEM=="usb", GOTO="trackballd_libusb"',
+        'SUBSYSTEM!="hidraw", GOTO="trackballd_end"',
+        "",
+        "# USB HID interfaces that declare the boot mouse protocol: most USB mice and trackballs.",
+        'SUBSYSTEMS=="usb", ATTRS{bInterfaceClass}=="03", ATTRS{bInterfaceProtocol}=="02", '
+        'TAG+="uaccess"',
+        "",
+        "# 3D mice (the ids of trackballd's built-in profiles).",
+        *(hidraw_line(v, p) for v, p in ids),
+        "",
+        "# Pointers paired with a Logitech receiver (hid-logitech-dj makes each a HID device",
+        "# of its own, product id = its wireless id).",
+        *(f"# {name}\n{hidraw_line(v, p)}" for v, p, name in RECEIVER_POINTERS),
+        "",
+        "# Your devices (lines from `trackballd devices`):",
+        "",
+        'GOTO="trackballd_end"',
+        "",
+        "# ?backend=libusb opens /dev/bus/usb/BBB/DDD, not hidraw (docs/devices.md). Add a",
+        "# line from `trackballd devices --backend libusb` per device, e.g.",
+        '# SUBSYSTEM=="usb", ENV{DEVTYPE}=="usb_device", ATTR{idVendor}=="046d", '
+        'ATTR{idProduct}=="c626", TAG+="uaccess"',
+        'LABEL="trackballd_libusb"',
+        'GOTO="trackballd_end"',
+        "",
+        "# Serial mice (docs/serial.md): most distributions give ttyS*/ttyUSB* to group",
+        "# dialout already; this gives the seat user one port by its stable by-id name, e.g.",
+        '# SUBSYSTEM=="tty", ENV{ID_SERIAL}=="FTDI_USB_Serial_Converter_A1B2C3", TAG+="uaccess"',
+        'LABEL="trackballd_serial"',
+        "",
+        'LABEL="trackballd_end"',
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def sysfs_descriptor(path: str, sysfs_root: str = SYSFS_HIDRAW) -> bytes | None:
@@ -200,29 +449,74 @@ def sysfs_descriptor(path: str, sysfs_root: str = SYSFS_HIDRAW) -> bytes | None:
 
 
 def handle_descriptor(handle: Any) -> bytes | None:
-    """hidapi >= 0.14's get_report_descriptor, or None when missing or failing."""
+    """hidapi >= 0.14's get_report_descriptor(), or None when missing or failing.
+
+    cython-hidapi's method takes no argument (it reads up to hidapi's
+    HID_API_MAX_REPORT_DESCRIPTOR_SIZE, 4096); a TypeError here is our bug, not the
+    device's, so it is not swallowed. Call with HIDAPI_LOCK held."""
     get = getattr(handle, "get_report_descriptor", None)
     if get is None:
         return None
     try:
-        data = bytes(get(MAX_DESCRIPTOR))
-    except (OSError, ValueError, TypeError):
+        data = bytes(get())
+    except (OSError, ValueError) as e:
+        log.debug("get_report_descriptor: %s", e)
         return None
-    return data or None
+    return data[:MAX_DESCRIPTOR] or None
 
 
-def access_problem(path: str) -> str:
+def access_problem(path: str, backend: str = DEFAULT_BACKEND) -> str:
     """Why we may not open a device node, with the fix; "" if nothing is visibly wrong."""
     if not path.startswith("/"):
-        return ""  # not a device node (a libusb-style hidapi path): nothing to check
+        if backend == "libusb":
+            return (
+                "libusb could not open it: is /dev/bus/usb/BBB/DDD writable by you? "
+                f"install the udev rule: {UDEV_RULE_INSTALL}"
+            )
+        return ""  # not a device node: nothing to check
     if not os.path.exists(path):
         return f"{path} does not exist"
     if os.access(path, os.R_OK | os.W_OK):
         return ""
     return (
-        f"permission denied on {path}; install the udev rule {UDEV_RULE_PATH} "
-        "(see docs/devices.md) or add your user to the group that owns the node"
+        f"permission denied on {path} (hidraw nodes are root:root 0600); install the udev "
+        f"rule, which gives the user at the seat access to pointing devices only: "
+        f"{UDEV_RULE_INSTALL} && sudo udevadm control --reload-rules && sudo udevadm trigger "
+        "(docs/devices.md)"
     )
+
+
+def open_handle(api: HidApi, path: str) -> tuple[HidHandle, int | None]:
+    """Open a path under HIDAPI_LOCK; the handle and, for a device node, the fd hidapi
+    opened on it (to poll outside the lock), or None."""
+    handle = api.device()
+    with HIDAPI_LOCK:
+        before = _fds_on(path)
+        handle.open_path(path.encode())
+        after = _fds_on(path)
+    new = (after or set()) - (before or set())
+    return handle, (new.pop() if len(new) == 1 else None)
+
+
+def _fds_on(path: str) -> set[int] | None:
+    """This process's fds open on `path` (Linux /proc), or None when that cannot be told."""
+    if not path.startswith("/"):  # a libusb path ("1-2:1.0") names no file
+        return None
+    try:
+        real = os.path.realpath(path)
+        out = set()
+        for name in os.listdir("/proc/self/fd"):
+            with contextlib.suppress(OSError):
+                if os.readlink(f"/proc/self/fd/{name}") == real:
+                    out.add(int(name))
+        return out
+    except OSError:
+        return None
+
+
+def close_handle(handle: HidHandle) -> None:
+    with HIDAPI_LOCK, contextlib.suppress(Exception):  # a handle that never opened
+        handle.close()
 
 
 @dataclass(frozen=True, slots=True)
@@ -235,6 +529,7 @@ class Selector:
     serial: str | None = None
     profile_name: str | None = None  # hid://profile/NAME
     index: int = 0
+    interface: int | None = None
 
     def describe(self) -> str:
         if self.path is not None:
@@ -242,9 +537,12 @@ class Selector:
         if self.profile_name is not None:
             return f"profile {self.profile_name}"
         s = f"{self.vid or 0:04x}:{self.pid or 0:04x}"
-        return s + (f":{self.serial}" if self.serial else "")
+        s += f":{self.serial}" if self.serial else ""
+        return s + (f" interface {self.interface}" if self.interface is not None else "")
 
     def matches(self, e: HidEntry, profile: Profile | None) -> bool:
+        if self.interface is not None and e.interface != self.interface:
+            return False
         if self.path is not None:
             return e.path == self.path
         if self.profile_name is not None:
@@ -261,6 +559,14 @@ def _hex_id(s: str, what: str, raw: str) -> int:
     return int(s, 16)
 
 
+def _count_opt(opts: dict[str, str], key: str) -> int | None:
+    if key not in opts:
+        return None
+    if not opts[key].isdigit():
+        raise DeviceError(f"hid:// option {key}={opts[key]!r}: want 0, 1, 2, ...")
+    return int(opts[key])
+
+
 def parse_hid_url(parsed: DeviceURL) -> tuple[Selector, dict[str, str]]:
     unknown = sorted(set(parsed.options) - set(URL_OPTIONS))
     if unknown:
@@ -269,38 +575,43 @@ def parse_hid_url(parsed: DeviceURL) -> tuple[Selector, dict[str, str]]:
             f"known: {', '.join(URL_OPTIONS)}"
         )
     opts = dict(parsed.options)
-    index = 0
-    if "index" in opts:
-        if not opts["index"].isdigit():
-            raise DeviceError(f"hid:// option index={opts['index']!r}: want 0, 1, 2, ...")
-        index = int(opts["index"])
-    netloc, path = unquote(parsed.netloc), unquote(parsed.path)
+    index = _count_opt(opts, "index") or 0
+    iface = _count_opt(opts, "interface")
+    if opts.get("backend", DEFAULT_BACKEND) not in BACKEND_MODULES:
+        raise DeviceError(
+            f"hid:// option backend={opts['backend']!r}: want one of {', '.join(BACKEND_MODULES)}"
+        )
+    # The serial may hold '/', '#', '?' or '%': split on the raw text, then decode each part.
+    netloc, path = parsed.netloc, unquote(parsed.path)
     if not netloc:
         if not path:
             raise DeviceError(f"{parsed.raw!r} names no device; e.g. hid://046d:c52b")
-        return Selector(path=path, index=index), opts
+        return Selector(path=path, index=index, interface=iface), opts
     if netloc == "path":
         p = path[1:] if path.startswith("/") else path
         if p.startswith("dev/"):
             p = "/" + p
         if not p:
             raise DeviceError(f"{parsed.raw!r}: hid://path/ needs a hidapi path after it")
-        return Selector(path=p, index=index), opts
+        return Selector(path=p, index=index, interface=iface), opts
     if netloc == "profile":
         name = path.strip("/")
         get_profile(name)  # reject unknown names now
-        return Selector(profile_name=name, index=index), opts
+        return Selector(profile_name=name, index=index, interface=iface), opts
     if path not in ("", "/"):
-        raise DeviceError(f"{parsed.raw!r}: unexpected path {path!r} after VID:PID")
+        raise DeviceError(
+            f"{parsed.raw!r}: unexpected path {path!r} after VID:PID (a serial number with "
+            "'/', '#', '?' or '%' must be percent-encoded, as `trackballd devices` prints it)"
+        )
     parts = netloc.split(":", 2)
     if len(parts) < 2:
         raise DeviceError(
             f"{parsed.raw!r}: want hid://VID:PID[:SERIAL] (hex), e.g. hid://046d:c52b"
         )
-    vid = _hex_id(parts[0], "vendor id", parsed.raw)
-    pid = _hex_id(parts[1], "product id", parsed.raw)
-    serial = parts[2] if len(parts) == 3 and parts[2] else None
-    return Selector(vid=vid, pid=pid, serial=serial, index=index), opts
+    vid = _hex_id(unquote(parts[0]), "vendor id", parsed.raw)
+    pid = _hex_id(unquote(parts[1]), "product id", parsed.raw)
+    serial = unquote(parts[2]) if len(parts) == 3 and parts[2] else None
+    return Selector(vid=vid, pid=pid, serial=serial, index=index, interface=iface), opts
 
 
 @dataclass(frozen=True, slots=True)
@@ -310,9 +621,10 @@ class Inspection:
     entry: HidEntry
     url: str
     classification: Classification | None
-    descriptor_source: str  # "hidapi" | "sysfs" | "boot" | ""
+    descriptor_source: str  # "hidapi" | "sysfs" | ""
     openable: bool
     problem: str  # why it cannot be opened or decoded, "" if fine
+    note: str = ""  # something the user should know (a receiver's paired devices)
 
 
 def _classify_bytes(desc: bytes, entry: HidEntry) -> Classification:
@@ -321,15 +633,22 @@ def _classify_bytes(desc: bytes, entry: HidEntry) -> Classification:
     ).classification
 
 
+def children_of(entry: HidEntry, entries: Iterable[HidEntry]) -> list[HidEntry]:
+    """The pointer devices a receiver's kernel driver created for its paired devices."""
+    return [e for e in entries if e.parent == entry.vidpid and e.is_pointer]
+
+
 def inspect_devices(
     api: HidApi | None = None,
     *,
     pointing_only: bool = True,
     sysfs_root: str = SYSFS_HIDRAW,
+    backend: str = DEFAULT_BACKEND,
 ) -> list[Inspection]:
     """Enumerate, try to open each device and classify its descriptor."""
-    api = api or load_hidapi()
-    entries = enumerate_devices(api, pointing_only=pointing_only)
+    api = api or load_hidapi(backend)
+    everything = enumerate_devices(api, pointing_only=False, backend=backend, sysfs_root=sysfs_root)
+    entries = [e for e in everything if e.is_pointer or not pointing_only]
     out = []
     for e in entries:
         url = entry_url(e, entries)
@@ -337,17 +656,18 @@ def inspect_devices(
         source = ""
         openable = False
         problem = ""
-        handle = api.device()
         try:
-            handle.open_path(e.path.encode())
-            openable = True
-            desc = handle_descriptor(handle)
-            source = "hidapi" if desc else ""
+            handle, _fd = open_handle(api, e.path)
         except (OSError, ValueError) as ex:
-            problem = access_problem(e.path) or f"hidapi cannot open {e.path}: {ex}"
-        finally:
-            with contextlib.suppress(Exception):  # a handle that never opened
-                handle.close()
+            problem = access_problem(e.path, backend) or f"hidapi cannot open {e.path}: {ex}"
+        else:
+            openable = True
+            try:
+                with HIDAPI_LOCK:
+                    desc = handle_descriptor(handle)
+            finally:
+                close_handle(handle)
+            source = "hidapi" if desc else ""
         if desc is None:
             desc = sysfs_descriptor(e.path, sysfs_root)
             source = "sysfs" if desc else ""
@@ -359,13 +679,23 @@ def inspect_devices(
                 problem = problem or f"malformed report descriptor ({ex})"
         elif not problem:
             problem = "its report descriptor cannot be read" + (
-                " (it would be read as a boot-protocol mouse)" if e.is_mouse else ""
+                " (add ?boot=1 to read it as a boot-protocol mouse)" if e.is_mouse else ""
             )
         if cls is not None and cls.kind == KIND_UNSUPPORTED and not problem:
             problem = "pointer data in a vendor-defined format: " + "; ".join(
                 f"{a.name} {a.reason}" for a in cls.unsupported
             )
-        out.append(Inspection(e, url, cls, source, openable, problem))
+        note = ""
+        kids = children_of(e, everything)
+        if kids:
+            note = (
+                "a receiver: its paired devices' input comes on their own nodes ("
+                + ", ".join(f"{k.vidpid} {k.path}" for k in kids)
+                + f"); {url} opens {kids[0].vidpid}"
+            )
+        elif e.parent:
+            note = f"paired through receiver {e.parent}"
+        out.append(Inspection(e, url, cls, source, openable, problem, note))
     return out
 
 
@@ -382,6 +712,7 @@ class HidDevice:
         profile: Profile | str | None = "auto",
         partial: bool = False,
         boot: bool = False,
+        backend: str = DEFAULT_BACKEND,
         sysfs_root: str = SYSFS_HIDRAW,
         max_drain: int = 4096,
         url: str = "",
@@ -393,16 +724,23 @@ class HidDevice:
         self._profile_opt = profile
         self.partial = partial
         self.boot = boot
+        self.backend = backend
         self.sysfs_root = sysfs_root
         self.max_drain = max_drain
         self.url = url
         self._handle: HidHandle | None = None
+        self._fd: int | None = None  # hidapi's fd on the node, polled outside HIDAPI_LOCK
         self.decoder: HidDecoder | None = None
         self.entry: HidEntry | None = None
         self.descriptor_source = ""
         self.read_size = 64
         self.bad_reports = 0
         self.reports = 0
+        self.interrupted = 0  # reads that returned EINTR and were retried
+        # Drains that found as many reports as the kernel keeps: some may have been dropped.
+        # (No HID report carries a sequence number, so a drop itself is not visible.)
+        self.full_drains = 0
+        self.report_buffer = REPORT_BUFFER.get(backend, 30)
         self._seq = 0
         self._info = DeviceInfo(device_id, selector.describe(), "unknown", url=url)
         # Raw tap for recording (hid-recorder files): called with (t_ns, report) per report.
@@ -423,7 +761,9 @@ class HidDevice:
 
     def _find(self, api: HidApi) -> HidEntry:
         sel = self.selector
-        entries = enumerate_devices(api, pointing_only=False)
+        entries = enumerate_devices(
+            api, pointing_only=False, backend=self.backend, sysfs_root=self.sysfs_root
+        )
         auto = {e.path: profile_for(e.vid, e.pid) for e in entries}
         found = [e for e in entries if sel.matches(e, auto[e.path])]
         if sel.path is None and len(found) > 1:
@@ -432,35 +772,56 @@ class HidDevice:
             found = pointing or found
         if not found:
             if sel.path is not None:
-                return HidEntry(path=sel.path, vid=0, pid=0)  # not listed: try it anyway
+                return HidEntry(path=sel.path, vid=0, pid=0, backend=self.backend)
             raise DeviceError(
-                f"no HID device {sel.describe()} is connected; 'trackballd devices' lists them"
+                f"no HID device {sel.describe()} is connected ({self.backend} backend); "
+                "'trackballd devices' lists them"
             )
         if sel.index >= len(found):
             raise DeviceError(
                 f"{sel.describe()}: index={sel.index} but only {len(found)} such device(s)"
             )
-        return found[sel.index]
+        e = found[sel.index]
+        if sel.path is None:
+            kids = [k for k in children_of(e, entries) if (k.vid, k.pid) != (e.vid, e.pid)]
+            if kids:
+                k = kids[0]
+                log.info(
+                    "%s: %s is a receiver whose kernel driver (hid-logitech-dj) delivers its "
+                    "paired devices' input on their own nodes; opening %s %s (%s)%s",
+                    self.device_id,
+                    e.vidpid,
+                    k.vidpid,
+                    k.name,
+                    k.path,
+                    "; others: " + ", ".join(f"hid://{o.vidpid}" for o in kids[1:])
+                    if len(kids) > 1
+                    else "",
+                )
+                return k
+        return e
 
     def open(self) -> None:
         if self._handle is not None:
             return
-        api = self._api or load_hidapi()
+        api = self._api or load_hidapi(self.backend)
         e = self._find(api)
         profile = self._resolve_profile(e)
-        handle = api.device()
         try:
-            handle.open_path(e.path.encode())
+            handle, fd = open_handle(api, e.path)
         except (OSError, ValueError) as ex:
-            why = access_problem(e.path) or str(ex) or "open failed"
-            raise DeviceError(f"cannot open {e.name} ({e.path}): {why}") from ex
+            why = access_problem(e.path, self.backend) or str(ex) or "open failed"
+            raise DeviceError(
+                f"cannot open {e.name} ({e.path}, {self.backend} backend): {why}"
+            ) from ex
         try:
             decoder = self._make_decoder(handle, e, profile)
-            handle.set_nonblocking(1)
+            with HIDAPI_LOCK:
+                handle.set_nonblocking(1)
         except BaseException:
-            handle.close()
+            close_handle(handle)
             raise
-        self._handle, self.decoder, self.entry = handle, decoder, e
+        self._handle, self._fd, self.decoder, self.entry = handle, fd, decoder, e
         d = decoder.descriptor
         self.read_size = max(64, d.max_input_size)
         kind = decoder.classification.decodable_kind
@@ -475,10 +836,12 @@ class HidDevice:
             url=self.url,
         )
         log.info(
-            "%s: %s %s via %s descriptor: %s",
+            "%s: %s %s on %s (%s backend) via %s descriptor: %s",
             self.device_id,
             e.vidpid,
             e.name,
+            e.path,
+            self.backend,
             self.descriptor_source,
             decoder.classification.summary(),
         )
@@ -491,18 +854,17 @@ class HidDevice:
         if profile is not None and profile.descriptor:
             desc, self.descriptor_source = profile.descriptor, f"profile {profile.name}"
         if desc is None:
-            desc, self.descriptor_source = handle_descriptor(handle), "hidapi"
+            with HIDAPI_LOCK:
+                desc, self.descriptor_source = handle_descriptor(handle), "hidapi"
         if desc is None:
             desc, self.descriptor_source = sysfs_descriptor(e.path, self.sysfs_root), "sysfs"
         if desc is None:
-            if not e.is_mouse:
-                raise UnsupportedDevice(
-                    f"{e.name} ({e.path}): its report descriptor cannot be read and it does "
-                    "not enumerate as a mouse; add ?boot=1 to decode it as a boot mouse"
-                )
-            log.warning("%s: no report descriptor; assuming a boot-protocol mouse", e.name)
-            self.descriptor_source = "boot"
-            return HidDecoder.boot_mouse(device_id=self.device_id)
+            raise UnsupportedDevice(
+                f"{e.name} ({e.path}): its report descriptor cannot be read (neither hidapi "
+                "nor sysfs gives it), so its report layout is unknown. A device starts in "
+                "report protocol (HID 1.11 section 7.2.6), not the boot layout; if you know "
+                "it sends boot-protocol mouse reports, add ?boot=1 to the URL"
+            )
         try:
             decoder = HidDecoder(
                 ReportDescriptor.from_bytes(desc), device_id=self.device_id, profile=profile
@@ -528,25 +890,87 @@ class HidDevice:
             log.warning("%s: %s is not decoded (%s)", self.device_id, e.name, what)
         return decoder
 
+    def _lost(self, ex: BaseException) -> DeviceLost:
+        return DeviceLost(f"{self.info.name}: read failed ({ex}); unplugged?")
+
+    def _wait_first(self, handle: HidHandle, timeout_ms: int) -> list[int] | None:
+        """Wait up to timeout_ms for a report without holding HIDAPI_LOCK throughout.
+
+        With hidapi's fd: poll it outside the lock (a report, or POLLHUP on unplug,
+        wakes it; the drain under the lock then reads it or sees the error). Returns
+        None to drain, [] on timeout. Without: read in READ_SLICE_MS slices under the
+        lock; returns the first report (or [])."""
+        if self._fd is not None:
+            p = select.poll()
+            p.register(self._fd, select.POLLIN)
+            try:
+                ready = p.poll(timeout_ms)  # PEP 475: EINTR is retried with the rest
+            except OSError as ex:
+                raise self._lost(ex) from ex
+            return None if ready else []
+        deadline = time.monotonic() + timeout_ms / 1000
+        while True:
+            left = round((deadline - time.monotonic()) * 1000)
+            if left <= 0:
+                return []
+            with HIDAPI_LOCK:
+                try:
+                    data = handle.read(self.read_size, min(left, READ_SLICE_MS))
+                except InterruptedError:
+                    self.interrupted += 1
+                    continue
+                except (OSError, ValueError) as ex:
+                    raise self._lost(ex) from ex
+            if data:
+                return data
+
     def read(self, timeout_s: float) -> list[Reading]:
         handle, decoder = self._handle, self.decoder
         if handle is None or decoder is None:
             raise DeviceError(f"{self.device_id}: read() before open()")
         timeout_ms = max(0, round(timeout_s * 1000))
+        raw: list[bytes] = []
+        if timeout_ms > 0:
+            first = self._wait_first(handle, timeout_ms)
+            if first == []:
+                return []
+            if first:
+                raw.append(bytes(first))
+        with HIDAPI_LOCK:
+            tries = 0
+            while len(raw) < self.max_drain:
+                try:
+                    data = handle.read(self.read_size, 0)
+                except InterruptedError:  # a signal, not an unplug: read again
+                    self.interrupted += 1
+                    tries += 1
+                    if tries < 100:
+                        continue
+                    break
+                except (OSError, ValueError) as ex:
+                    raise self._lost(ex) from ex
+                if not data:
+                    break
+                raw.append(bytes(data))
+        t_ns = self.clock.monotonic_ns()
+        if len(raw) >= self.report_buffer:
+            self.full_drains += 1
+            if self.full_drains == 1 or self.full_drains % 100 == 0:
+                log.warning(
+                    "%s: %d reports were waiting, as many as the kernel keeps (%d): some may "
+                    "have been dropped (%d such drain(s))",
+                    self.device_id,
+                    len(raw),
+                    self.report_buffer,
+                    self.full_drains,
+                )
         got: list[Motion] = []
-        for n in range(self.max_drain):
-            try:
-                data = handle.read(self.read_size, timeout_ms if n == 0 else 0)
-            except (OSError, ValueError) as ex:
-                raise DeviceLost(f"{self.info.name}: read failed ({ex}); unplugged?") from ex
-            if not data:
-                break
+        for report in raw:
             self.reports += 1
-            raw, t_ns = bytes(data), self.clock.monotonic_ns()
             if self.raw_sink is not None:
-                self.raw_sink(t_ns, raw)
+                self.raw_sink(t_ns, report)
             try:
-                got.extend(decoder.feed(raw, t_ns))
+                got.extend(decoder.feed(report, t_ns))
             except ReportError as ex:
                 self.bad_reports += 1
                 if self.bad_reports == 1 or self.bad_reports % 1000 == 0:
@@ -560,10 +984,11 @@ class HidDevice:
         return out
 
     def close(self) -> None:
-        h, self._handle = self._handle, None
+        h, self._handle, self._fd = self._handle, None, None
         if h is not None:
             try:
-                h.close()
+                with HIDAPI_LOCK:
+                    h.close()
             except Exception as ex:  # an unplugged device may fail to close; nothing to do
                 log.debug("%s: close: %s", self.device_id, ex)
 
@@ -576,7 +1001,12 @@ class HidDevice:
 
 
 def device_from_url(
-    parsed: DeviceURL, device_id: str, *, api: HidApi | None = None, clock: Clock | None = None
+    parsed: DeviceURL,
+    device_id: str,
+    *,
+    api: HidApi | None = None,
+    clock: Clock | None = None,
+    sysfs_root: str = SYSFS_HIDRAW,
 ) -> HidDevice:
     """The `urls.open_url` hook for hid:// URLs (built, not yet opened)."""
     sel, opts = parse_hid_url(parsed)
@@ -594,6 +1024,8 @@ def device_from_url(
         profile=profile,
         partial=url_flag("hid://", "partial", opts.get("partial", "0")),
         boot=url_flag("hid://", "boot", opts.get("boot", "0")),
+        backend=opts.get("backend", DEFAULT_BACKEND),
+        sysfs_root=sysfs_root,
         url=parsed.raw,
     )
 
