@@ -14,7 +14,7 @@ import itertools
 import statistics
 
 from trackballd.devices.base import ReconnectingSource
-from trackballd.devices.readings import DeviceStatus, Reading, RelativeMotion
+from trackballd.devices.readings import DeviceInfo, DeviceStatus, Reading, RelativeMotion
 from trackballd.devices.simulated import SimulatedDevice, VirtualClock
 
 NS = 1_000_000_000
@@ -102,3 +102,69 @@ def test_on_the_real_clock_a_fast_device_is_batched_and_loses_nothing() -> None:
     # ~32 readings a window; without batching there would be one read per reading.
     assert len(batches) < span_s / window * 1.5 + 5, (len(batches), len(readings))
     assert statistics.median(len(b) for b in batches) >= 16
+
+
+class HidrawLike:
+    """A device on the virtual clock whose reports wait in a queue of 63, the newest
+    dropped when it is full, as in the kernel's hidraw (drivers/hid/hidraw.c)."""
+
+    report_buffer = 63
+
+    def __init__(self, clock: LateClock, rate_hz: int) -> None:
+        self.clock = clock
+        self.period = NS // rate_hz
+        self.next_t = clock.monotonic_ns() + self.period
+        self.reports = 0
+        self.queue = 0
+        self.dropped = 0
+        self.most_waiting = 0
+        self.info = DeviceInfo("h", "hidraw-like", "relative")
+
+    def open(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def _arrive(self) -> None:
+        while self.next_t <= self.clock.monotonic_ns():
+            if self.queue < self.report_buffer:
+                self.queue += 1
+            else:
+                self.dropped += 1
+            self.next_t += self.period
+
+    def read(self, timeout_s: float) -> list[Reading]:
+        self._arrive()
+        if not self.queue and timeout_s > 0:
+            self.clock.advance(min(self.next_t - self.clock.monotonic_ns(), round(timeout_s * NS)))
+            self._arrive()
+        n, self.queue = self.queue, 0
+        self.most_waiting = max(self.most_waiting, n)
+        self.reports += n
+        t = self.clock.monotonic_ns()
+        return [RelativeMotion(dx=n, t_ns=t, seq=self.reports, device_id="h")] if n else []
+
+
+def _run_hidraw_like(rate_hz: int) -> tuple[HidrawLike, ReconnectingSource, int]:
+    clock = LateClock(10 * NS)
+    dev = HidrawLike(clock, rate_hz)
+    # 100 ms windows (the largest coalesce_us allows) would let 200 reports pile up at 2 kHz.
+    source = ReconnectingSource(lambda: dev, "h", coalesce_s=0.1, clock=clock)
+    moved = 0
+    for batch in source.readings():
+        moved += sum(r.dx for r in batch if isinstance(r, RelativeMotion))
+        if clock.monotonic_ns() > 12 * NS:
+            source.stop()
+    return dev, source, moved
+
+
+def test_a_window_longer_than_the_kernel_queue_is_cut_to_the_device_rate() -> None:
+    dev, _, moved = _run_hidraw_like(2000)
+    assert dev.dropped == 0
+    assert dev.most_waiting <= dev.report_buffer // 2 + 2  # half the queue, and a late timer
+    assert moved == dev.reports > 3000
+    # A slow device keeps the configured window: 50 Hz never fills 63 slots in 100 ms.
+    dev, source, moved = _run_hidraw_like(50)
+    assert dev.dropped == 0 and moved == dev.reports
+    assert source._window_ns(dev) == 100_000_000

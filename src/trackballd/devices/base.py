@@ -39,6 +39,15 @@ class Device(Protocol):
         """Release; idempotent."""
 
 
+@runtime_checkable
+class BufferedDevice(Protocol):
+    """A device whose OS queue holds at most `report_buffer` reports and drops the rest
+    (hidraw: 63), with a running count of the `reports` it has read."""
+
+    report_buffer: int
+    reports: int
+
+
 class Clock(Protocol):
     def monotonic_ns(self) -> int: ...
     def sleep(self, seconds: float) -> None: ...
@@ -75,12 +84,26 @@ class Backoff:
         self._next = self.initial_s
 
 
+STABLE_S = 5.0
+"""A device counts as back (the backoff starts again from its first delay) only after it
+has stayed open this long: one that opens and then fails at once keeps backing off."""
+
+
 class ReconnectingSource:
     """Reads a device forever: `lost` on failure, reopen with backoff, `connected` again.
 
     `factory` builds a fresh `Device` for each attempt (a re-enumeration for
     HID, a reopen for serial). Iterate `readings()` from the device's thread;
     call `stop()` from anywhere.
+
+    Logging says what changed: the first failure to open (and each different
+    reason) at INFO, repeats at DEBUG, and on success how many attempts it took.
+    Polling with backoff is the hotplug mechanism for now; udev/netlink events
+    (as spacenavd uses) would replace the polling and are a later step.
+
+    A `BufferedDevice` (hidraw) is drained often enough that its OS queue never
+    fills: the coalescing window is cut to the time the device takes to send half
+    its `report_buffer`, at its observed report rate.
     """
 
     def __init__(
@@ -108,6 +131,10 @@ class ReconnectingSource:
         self._next_due_ns = 0
         self._busy = False  # batches are coming faster than one per coalesce window
         self._pending_lost: DeviceLost | None = None
+        # Observed report rate of a BufferedDevice: (reports, t_ns) at the last sample,
+        # and the shortest ns per report seen recently (decays toward slower rates).
+        self._mark: tuple[int, int] | None = None
+        self._ns_per_report = 0.0
 
     def stop(self) -> None:
         self._stop.set()
@@ -129,6 +156,25 @@ class ReconnectingSource:
         self.clock.sleep(seconds)
         return self._stop.is_set()
 
+    def _window_ns(self, dev: Device) -> int:
+        """The coalescing window for this device now: `coalesce_s`, or less for a device
+        that would otherwise overflow its OS queue within one window."""
+        c = self._coalesce_ns
+        if not isinstance(dev, BufferedDevice) or dev.report_buffer <= 0:
+            return c
+        now, n = self.clock.monotonic_ns(), dev.reports
+        if self._mark is not None:
+            dn, dt = n - self._mark[0], now - self._mark[1]
+            if dn > 0 and dt > 0:
+                rate = dt / dn
+                # React at once to a faster device, slowly to a slower one.
+                old = self._ns_per_report
+                self._ns_per_report = rate if old <= 0 or rate < old else old + (rate - old) / 8
+        self._mark = (n, now)
+        if self._ns_per_report <= 0:
+            return c
+        return min(c, int(self._ns_per_report * (dev.report_buffer // 2)))
+
     def _read_coalesced(self, dev: Device) -> list[Reading]:
         """One batch, at most one per `coalesce_s` while the device is busy.
 
@@ -147,6 +193,7 @@ class ReconnectingSource:
         c = self._coalesce_ns
         if c <= 0:
             return dev.read(self.read_timeout_s)
+        c = self._window_ns(dev)
         if self._busy:
             now = self.clock.monotonic_ns()
             if now < self._next_due_ns and self._wait((self._next_due_ns - now) / 1e9):
@@ -179,6 +226,8 @@ class ReconnectingSource:
     def readings(self) -> Iterator[list[Reading]]:
         """Batches of readings; status changes arrive as `DeviceStatus` in the batches."""
         ever_connected = False
+        failures = 0  # open attempts since the device was last open
+        last_reason = ""
         while not self._stop.is_set():
             try:
                 dev = self.factory()
@@ -189,20 +238,36 @@ class ReconnectingSource:
                 yield [self._status(Status.LOST, f"unsupported: {e}")]
                 return
             except DeviceError as e:
+                failures += 1
                 delay = self.backoff.next_delay()
-                log.info("%s: cannot open (%s); retrying in %.2fs", self.device_id, e, delay)
-                self._wait(delay)
+                reason = str(e)
+                if reason != last_reason:
+                    log.info(
+                        "%s: cannot open (%s); retrying every %.2f s at most, quietly",
+                        self.device_id,
+                        reason,
+                        self.backoff.maximum_s,
+                    )
+                    last_reason = reason
+                else:
+                    log.debug("%s: still cannot open; retrying in %.2fs", self.device_id, delay)
+                if self._wait(delay):
+                    return
                 continue
             self.device = dev
-            self.backoff.reset()
             self._busy = False  # a reopened device starts as a new one: passed on at once
+            self._mark, self._ns_per_report = None, 0.0
+            opened_ns = self.clock.monotonic_ns()
+            tries = f" after {failures + 1} attempts" if failures else ""
             if ever_connected:
                 self.reconnects += 1
-                log.info("%s: reconnected (%s)", self.device_id, dev.info.name)
+                log.info("%s: reconnected (%s)%s", self.device_id, dev.info.name, tries)
             else:
-                log.info("%s: opened %s", self.device_id, dev.info.name)
+                log.info("%s: opened %s%s", self.device_id, dev.info.name, tries)
             ever_connected = True
+            failures, last_reason = 0, ""
             yield [self._status(Status.CONNECTED, dev.info.name)]
+            retry_in = 0.0
             try:
                 while not self._stop.is_set():
                     batch = self._read_coalesced(dev)
@@ -214,6 +279,19 @@ class ReconnectingSource:
             except DeviceLost as e:
                 log.warning("%s: lost (%s)", self.device_id, e)
                 yield [self._status(Status.LOST, str(e))]
+                up_s = (self.clock.monotonic_ns() - opened_ns) / 1e9
+                if up_s >= STABLE_S:
+                    self.backoff.reset()  # it was fine for a while: look again at once
+                else:
+                    retry_in = self.backoff.next_delay()  # opens, then fails: do not spin
+                    log.debug(
+                        "%s: it was up only %.2f s; reopening in %.2f s",
+                        self.device_id,
+                        up_s,
+                        retry_in,
+                    )
             finally:
                 dev.close()
                 self.device = None
+            if retry_in and self._wait(retry_in):
+                return
