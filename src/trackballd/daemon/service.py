@@ -28,7 +28,7 @@ from ..config import Config, DeviceEntry, diff_devices
 from ..controller import EYE_TARGET, Pipeline, Pose
 from ..devices.base import ReconnectingSource
 from ..devices.logfile import ControlRecord, LogWriter
-from ..devices.readings import DeviceStatus, Reading, Status
+from ..devices.readings import DeviceStatus, Reading, RelativeMotion, Status
 from ..devices.urls import open_url
 from ..errors import ConfigError, RecordingError, TrackballdError
 from ..record.configjson import pipeline_config_to_json
@@ -70,6 +70,18 @@ def tighten_timer_slack(ns: int = TIMER_SLACK_NS) -> bool:
         return False
 
 
+DAEMON_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def block_daemon_signals() -> None:
+    """In a reader thread: leave the daemon's signals to the main thread.
+
+    A signal delivered to a thread blocked in hidapi's poll() makes it fail with
+    EINTR, which hidapi reports as a read error: an unplug that never happened."""
+    with contextlib.suppress(AttributeError, OSError):  # no pthread_sigmask off POSIX
+        signal.pthread_sigmask(signal.SIG_BLOCK, DAEMON_SIGNALS)
+
+
 @dataclass
 class DeviceStats:
     readings: int = 0
@@ -77,6 +89,9 @@ class DeviceStats:
     last_t_ns: int = 0
     status: str = "starting"
     stale: bool = False
+    # The newest motion reading was relative: a mouse or trackball at rest sends nothing,
+    # so silence means idle, not stale.
+    relative: bool = False
 
 
 @dataclass
@@ -269,6 +284,7 @@ class Daemon:
 
     def _device_thread(self, runner: _Runner) -> None:
         dev_id = runner.entry.device_id
+        block_daemon_signals()
         try:
             for batch in runner.source.readings():
                 self._push(batch)
@@ -320,6 +336,9 @@ class Daemon:
             st = runner.stats
             st.readings += len(batch)
             st.last_t_ns = time.monotonic_ns()
+            last = batch[-1]
+            if not isinstance(last, DeviceStatus):
+                st.relative = isinstance(last, RelativeMotion)
             if st.stale:
                 st.stale = False
                 if server is not None:
@@ -512,20 +531,26 @@ class Daemon:
         )
 
     async def _housekeeping(self) -> None:
-        stale_ns = self.config.daemon.stale_after_ms * 1_000_000
         while True:
             await asyncio.sleep(RECORD_FLUSH_NS / 1e9)
             if self.recorder is not None:
                 self._flush_recording()
-            now = time.monotonic_ns()
-            for dev_id, r in self.runners.items():
-                st = r.stats
-                if (
-                    st.status == "connected"
-                    and not st.stale
-                    and st.last_t_ns
-                    and now - st.last_t_ns > stale_ns
-                ):
-                    st.stale = True
-                    if self.server is not None:
-                        self.server.publish_status(dev_id, Status.STALE.value, "no data")
+            self._mark_stale(time.monotonic_ns())
+
+    def _mark_stale(self, now: int) -> None:
+        """`stale` after daemon.stale_after_ms without data, per kind: an absolute or 6-DOF
+        device (and any replay, whose silence is its end) goes stale; a relative one is
+        only idle (a mouse at rest sends nothing), so it is never marked."""
+        stale_ns = self.config.daemon.stale_after_ms * 1_000_000
+        for dev_id, r in self.runners.items():
+            st = r.stats
+            if (
+                st.status == "connected"
+                and not st.stale
+                and st.last_t_ns
+                and now - st.last_t_ns > stale_ns
+                and (not st.relative or r.entry.url.startswith("replay:"))
+            ):
+                st.stale = True
+                if self.server is not None:
+                    self.server.publish_status(dev_id, Status.STALE.value, "no data")

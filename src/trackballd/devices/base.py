@@ -97,7 +97,8 @@ class ReconnectingSource:
     call `stop()` from anywhere.
 
     Logging says what changed: the first failure to open (and each different
-    reason) at INFO, repeats at DEBUG, and on success how many attempts it took.
+    reason) at INFO, once more when the retries reach their steady pace, repeats
+    at DEBUG, and on success how many attempts it took.
     Polling with backoff is the hotplug mechanism for now; udev/netlink events
     (as spacenavd uses) would replace the polling and are a later step.
 
@@ -228,6 +229,7 @@ class ReconnectingSource:
         ever_connected = False
         failures = 0  # open attempts since the device was last open
         last_reason = ""
+        prev_delay = 0.0
         while not self._stop.is_set():
             try:
                 dev = self.factory()
@@ -243,14 +245,20 @@ class ReconnectingSource:
                 reason = str(e)
                 if reason != last_reason:
                     log.info(
-                        "%s: cannot open (%s); retrying every %.2f s at most, quietly",
-                        self.device_id,
-                        reason,
-                        self.backoff.maximum_s,
+                        "%s: cannot open (%s); retrying in %.2fs", self.device_id, reason, delay
                     )
                     last_reason = reason
+                elif delay >= self.backoff.maximum_s > prev_delay:
+                    # The one other change worth a line: the retries have reached their pace.
+                    log.info(
+                        "%s: cannot open (%s); retrying in %.2fs from now on, quietly",
+                        self.device_id,
+                        reason,
+                        delay,
+                    )
                 else:
                     log.debug("%s: still cannot open; retrying in %.2fs", self.device_id, delay)
+                prev_delay = delay
                 if self._wait(delay):
                     return
                 continue
@@ -265,7 +273,7 @@ class ReconnectingSource:
             else:
                 log.info("%s: opened %s%s", self.device_id, dev.info.name, tries)
             ever_connected = True
-            failures, last_reason = 0, ""
+            failures, last_reason, prev_delay = 0, "", 0.0
             yield [self._status(Status.CONNECTED, dev.info.name)]
             retry_in = 0.0
             try:

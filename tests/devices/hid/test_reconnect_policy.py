@@ -38,9 +38,11 @@ def test_a_missing_device_is_logged_once_not_every_attempt(caplog):
             if any(isinstance(r, DeviceStatus) and r.status is Status.CONNECTED for r in batch):
                 src.stop()
     infos = [r for r in caplog.records if r.levelno >= logging.INFO]
-    assert len(infos) == 2
+    # the first failure, the retries reaching their pace, and the open: not 40 lines
+    assert len(infos) == 3
     assert infos[0].getMessage().startswith("m: cannot open (no HID device 046d:c077")
-    assert infos[1].getMessage().startswith("m: opened ")
+    assert infos[1].getMessage().endswith("retrying in 0.50s from now on, quietly")
+    assert infos[2].getMessage().startswith("m: opened ")
     assert f"after {attempts + 1} attempts" in infos[-1].getMessage()
     assert max(clock.sleeps) == src.backoff.maximum_s  # it kept trying, at the cap
 
