@@ -11,6 +11,7 @@ import logging
 import os
 import shutil
 import subprocess
+import sys
 import threading
 from pathlib import Path
 from unittest import mock
@@ -61,14 +62,9 @@ def test_the_default_backend_is_hidapis_hidraw_module_and_libusb_is_the_other():
 
 
 def test_a_missing_module_is_named_in_the_error(monkeypatch):
-    real = importlib.import_module
-
-    def no_hidraw(name, *a):
-        if name in ("hidraw", "hid"):
-            raise ImportError(f"libudev.so.1: cannot open shared object file ({name})")
-        return real(name, *a)
-
-    monkeypatch.setattr(B.importlib, "import_module", no_hidraw)
+    # None in sys.modules makes `import` raise ImportError, as a broken wheel would.
+    monkeypatch.setitem(sys.modules, "hidraw", None)
+    monkeypatch.setitem(sys.modules, "hid", None)
     with pytest.raises(DeviceError, match=r"hidapi's hidraw backend \(Python module 'hidraw'"):
         B.load_hidapi("hidraw")
     with pytest.raises(DeviceError, match=r"libusb backend \(Python module 'hid'"):

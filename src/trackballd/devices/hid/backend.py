@@ -59,7 +59,6 @@ opening the receiver (hid://046d:c52b) opens its child pointer, saying so.
 from __future__ import annotations
 
 import contextlib
-import importlib
 import logging
 import os
 import re
@@ -156,7 +155,11 @@ def load_hidapi(backend: str = DEFAULT_BACKEND) -> HidApi:
             f"unknown HID backend {backend!r}; this platform has {', '.join(BACKEND_MODULES)}"
         )
     try:
-        api = importlib.import_module(mod)
+        # Spelled out, not import_module(): only these two modules are ever loaded.
+        if mod == "hidraw":
+            import hidraw as api
+        else:
+            import hid as api
     except ImportError as e:  # the wheel is missing, or a library it links
         raise DeviceError(
             f"hidapi's {backend} backend (Python module {mod!r} of the hidapi wheel) is not "

@@ -53,6 +53,15 @@ FALLBACK_PROTOCOL = "mousesystems"
 
 MAX_ID_BYTES = 256
 
+PNP_BEGIN_ID_WAIT_S = 0.24
+"""How long a quiet line may last before the Begin ID: "the mouse must send `Begin ID'
+within 200msec" (PnP COM spec 2.1.7, quoted in X.org's xf86-input-mouse pnp.c, which
+waits 200 ms, and FreeBSD's moused.c, which waits 240 ms)."""
+
+PNP_CHAR_WAIT_S = 0.2
+"""Quiet time allowed between characters of the PnP string (X.org pnp.c waits 200 ms
+for each one until the End ID)."""
+
 
 @dataclass(frozen=True, slots=True)
 class PnpId:
@@ -190,6 +199,11 @@ def parse_identification(data: bytes) -> Identification:
             skipped += 1
     proto = (_pnp_protocol(pnp) if pnp is not None else None) or short_proto
     return Identification(proto, short, pnp, end)
+
+
+def begin_id_seen(data: bytes) -> bool:
+    """True once a PnP Begin ID has arrived (not counting one inside a short ID)."""
+    return _find_begin(bytes(b & 0x7F for b in data), 0) >= 0
 
 
 def identification_complete(data: bytes) -> bool:

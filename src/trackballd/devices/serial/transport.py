@@ -15,7 +15,9 @@ pyserial's `SerialException` while reading means the device went away:
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import fcntl
 import logging
 import termios
 from collections.abc import Callable
@@ -29,7 +31,15 @@ from ..base import Clock, SystemClock
 from ..readings import DeviceInfo, Reading
 from ..urls import DeviceURL, url_flag
 from .decoders import PROTOCOLS, Decoder, decoder_for, decoder_options
-from .detect import FALLBACK_PROTOCOL, Identification, identification_complete, parse_identification
+from .detect import (
+    FALLBACK_PROTOCOL,
+    PNP_BEGIN_ID_WAIT_S,
+    PNP_CHAR_WAIT_S,
+    Identification,
+    begin_id_seen,
+    identification_complete,
+    parse_identification,
+)
 
 log = logging.getLogger(__name__)
 
@@ -148,9 +158,14 @@ class SerialDevice:
             ser.dtr = self.dtr  # applied by open(): the mouse's power comes up with the port
             ser.rts = self.rts
             ser.timeout = 0
-            if not self.port.count("://"):
-                ser.exclusive = True  # a second reader (gpm, another daemon) would steal bytes
+            local = not self.port.count("://")
+            if local:
+                # pyserial's exclusive is flock(LOCK_EX): advisory, only other flock users
+                # (not gpm, inputattach or a plain open) are kept out.
+                ser.exclusive = True
             self._open_with_fallback(ser, line)
+            if local:
+                self._set_exclusive(ser, True)
         except serial.SerialException as e:
             raise DeviceError(self._open_hint(e)) from e
         except (ValueError, OSError, termios.error) as e:
@@ -222,6 +237,8 @@ class SerialDevice:
     def close(self) -> None:
         ser, self._ser = self._ser, None
         if ser is not None:
+            if not self.port.count("://"):
+                self._set_exclusive(ser, False)
             try:
                 ser.close()
             except _PORT_ERRORS as e:
@@ -298,6 +315,19 @@ class SerialDevice:
             if not ser.is_open:
                 ser.open()
 
+    def _set_exclusive(self, ser: Any, on: bool) -> None:
+        """TIOCEXCL: the kernel refuses any further open of the tty with EBUSY (root
+        excepted: CAP_SYS_ADMIN bypasses it), so no second reader splits the bytes.
+        TIOCNXCL on close, since the tty may stay open elsewhere (a pty's other side)."""
+        fd = getattr(ser, "fd", None)
+        if not isinstance(fd, int) or fd < 0:
+            return
+        with contextlib.suppress(OSError):  # not a tty (a test double, a FIFO)
+            fcntl.ioctl(fd, termios.TIOCEXCL if on else termios.TIOCNXCL)
+            return
+        if on:
+            log.debug("%s: %s takes no TIOCEXCL; not exclusive", self.device_id, self.port)
+
     @staticmethod
     def _apply_line(ser: Any, line: LineSettings) -> None:
         for attr, value in (
@@ -346,10 +376,15 @@ class SerialDevice:
         buf = bytearray(ser.read(1))
         if not buf:
             return b""
-        # Up to 256 characters of PnP ID at 1200 bps take ~2 s; stop on a quiet gap.
-        ser.timeout = max(0.05, self.detect_s / 4)
+        # Up to 256 characters of PnP ID at 1200 bps take ~2 s; stop on a quiet gap. Before
+        # the Begin ID a PnP mouse may take up to 240 ms (after its "M"), within the string
+        # 200 ms a character: stopping sooner takes a PnP mouse for a plain Microsoft one.
         deadline = self.clock.monotonic_ns() + 3_000_000_000
         while not identification_complete(bytes(buf)) and self.clock.monotonic_ns() < deadline:
+            gap = PNP_CHAR_WAIT_S if begin_id_seen(bytes(buf)) else PNP_BEGIN_ID_WAIT_S
+            gap = max(gap, self.detect_s / 4)
+            if ser.timeout != gap:
+                ser.timeout = gap
             chunk = ser.read(max(1, ser.in_waiting))
             if not chunk:
                 break
@@ -359,10 +394,15 @@ class SerialDevice:
     def _open_hint(self, e: serial.SerialException) -> str:
         msg = f"cannot open serial port {self.port!r}: {e}"
         if e.errno == errno.EACCES:
-            msg += " (add your user to the 'dialout' group, or see config/ for a udev rule)"
+            msg += (
+                " (add your user to the group that owns it, usually 'dialout': "
+                "sudo usermod -aG dialout $USER, then log in again; or give the seat user "
+                "this one port with the serial section of trackballd's udev rule: "
+                "trackballd devices --udev-rules, docs/serial.md)"
+            )
         elif e.errno == errno.ENOENT:
             msg += " (is it plugged in? see ls /dev/serial/by-id/)"
-        elif e.errno in (errno.EAGAIN, errno.EWOULDBLOCK) or "lock" in str(e).lower():
+        elif e.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EBUSY) or "lock" in str(e).lower():
             msg += " (another program, e.g. gpm, holds it)"
         return msg
 
