@@ -109,7 +109,6 @@ def run_devices(args: argparse.Namespace) -> int:
         sys.stdout.write(udev_rules_text())
         return 0
     found = inspect_devices(pointing_only=not args.all, backend=args.backend)
-    entries = [i.entry for i in found]
     if args.json:
         for i in found:
             c = i.classification
@@ -169,7 +168,7 @@ def run_devices(args: argparse.Namespace) -> int:
             denied = denied or "permission" in i.problem or "libusb could not" in i.problem
             print(f"      open:   no: {i.problem}")
             if "permission" in i.problem or "libusb could not" in i.problem:
-                print(f"      fix:    {udev_rule_line(e, entries)}")
+                print(f"      fix:    {udev_rule_line(e)}")
     if denied:
         print()
         print("To let your user open HID pointing devices, install trackballd's udev rule:")

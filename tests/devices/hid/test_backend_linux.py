@@ -191,12 +191,11 @@ PAIRED_KBD = f"{RX_DJ}/0003:046D:4075.0005/hidraw/hidraw6"
 
 def test_printed_udev_lines_grant_the_pointer_node_and_not_the_keyboards():
     rx = B.HidEntry(path="/dev/hidraw1", vid=0x046D, pid=0xC52B, interface=1, usages=tuple(MOUSE))
-    kbd = B.HidEntry(path="/dev/hidraw0", vid=0x046D, pid=0xC52B, interface=0, usages=((1, 6),))
-    line = B.udev_rule_line(rx, [rx, kbd])
+    line = B.udev_rule_line(rx)
     assert _matches(line, RX_MOUSE)
     assert not _matches(line, RX_KBD) and not _matches(line, PAIRED_KBD)
     child = B.HidEntry(path="/dev/hidraw5", vid=0x046D, pid=0x1028, interface=2, parent="046d:c52b")
-    line = B.udev_rule_line(child, [child, rx])
+    line = B.udev_rule_line(child)
     assert _matches(line, M570) and not _matches(line, PAIRED_KBD)
     bt = B.HidEntry(path="/dev/hidraw3", vid=0x046D, pid=0xB034)
     assert _matches(

@@ -203,7 +203,7 @@ def test_devices_lists_kind_fields_and_the_fix(capsys, monkeypatch, tmp_path):
     assert "url:    hid://1130:3101" in out
     assert "open:   yes" in out
     assert f"open:   no: permission denied on {node}" in out
-    assert 'DEVPATH=="*/????:06CB:7F28.????/hidraw/hidraw*", TAG+="uaccess"' in out
+    assert 'DEVPATH=="*.0/????:06CB:7F28.????/hidraw/hidraw*", TAG+="uaccess"' in out
     assert "trackballd devices --udev-rules | sudo tee /etc/udev/rules.d/70-trackballd.rules" in out
     assert "[hidraw]" in out and "hidraw backend" in out
     assert "join" not in out and "group that owns" not in out

@@ -345,24 +345,23 @@ def entry_url(entry: HidEntry, entries: Iterable[HidEntry]) -> str:
     return url(f"hid://{entry.vidpid}", f"index={same.index(entry)}")
 
 
-def udev_rule_line(entry: HidEntry, entries: Iterable[HidEntry] = ()) -> str:
+def udev_rule_line(entry: HidEntry) -> str:
     """A udev rule granting the seat user this one device's node, and nothing else.
 
     KERNELS would match any ancestor: `KERNELS=="*:046D:C52B.*"` also grants every
     keyboard paired with that receiver (their hidraw nodes hang below it). DEVPATH
-    with `?` wildcards names the node's own HID device; a USB interface number is
-    added when the device has other interfaces (a receiver's or a gaming mouse's
-    keyboard interface)."""
+    with `?` wildcards names the node's own HID device, and for a USB device the USB
+    interface it is on (a receiver's or a gaming mouse's keyboard interface is the
+    same HID vendor:product on another interface). hidapi gives no interface for
+    Bluetooth and I2C devices (-1), nor for a receiver's paired devices, whose node
+    hangs below the receiver's HID device, not a USB interface."""
     if entry.backend == "libusb":
         return (
             f'SUBSYSTEM=="usb", ENV{{DEVTYPE}}=="usb_device", ATTR{{idVendor}}=="{entry.vid:04x}", '
             f'ATTR{{idProduct}}=="{entry.pid:04x}", TAG+="uaccess"'
         )
     hid = f"????:{entry.vid:04X}:{entry.pid:04X}.????/hidraw/hidraw*"
-    others = [
-        e for e in entries if (e.vid, e.pid) == (entry.vid, entry.pid) and e.path != entry.path
-    ]
-    if not entry.parent and entry.interface >= 0 and others:
+    if not entry.parent and entry.interface >= 0:
         return f'SUBSYSTEM=="hidraw", DEVPATH=="*.{entry.interface}/{hid}", TAG+="uaccess"'
     return f'SUBSYSTEM=="hidraw", DEVPATH=="*/{hid}", TAG+="uaccess"'
 
