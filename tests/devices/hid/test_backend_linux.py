@@ -9,6 +9,7 @@ import importlib
 import inspect
 import logging
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -216,7 +217,11 @@ def test_the_rule_file_is_the_generated_one_and_grants_only_pointers():
     assert any(_matches(ln, M570) for ln in body)
     assert not any(_matches(ln, p) for ln in body for p in (PAIRED_KBD, RX_KBD))
     assert "KERNELS==" not in "\n".join(body)
-    assert 'LABEL="trackballd_serial"' in rules and "ID_SERIAL" in rules
+    # every GOTO has its LABEL, and the examples sit after theirs (where added lines run)
+    gotos = set(re.findall(r'GOTO="(\w+)"', rules))
+    assert gotos <= set(re.findall(r'LABEL="(\w+)"', rules))
+    assert rules.index('LABEL="trackballd_libusb"') < rules.index("ATTR{idVendor}")
+    assert rules.index('LABEL="trackballd_serial"') < rules.index("ENV{ID_SERIAL}")
 
 
 # -- 11. hid-logitech-dj children ------------------------------------------------------
