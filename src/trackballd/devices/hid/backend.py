@@ -409,7 +409,9 @@ def udev_rules_text() -> str:
         'SUBSYSTEMS=="usb", ATTRS{bInterfaceClass}=="03", ATTRS{bInterfaceProtocol}=="02", '
         'TAG+="uaccess"',
         "",
-        "# 3D mice (the ids of trackballd's built-in profiles).",
+        "# 3D mice (the ids of trackballd's built-in profiles). The 3Dconnexion Universal",
+        "# Receiver (256F:C652) also relays the keyboards paired with it, and which of its",
+        "# interfaces carries what is not known here: its line grants all of them.",
         *(hidraw_line(v, p) for v, p in ids),
         "",
         "# Pointers paired with a Logitech receiver (hid-logitech-dj makes each a HID device",
