@@ -102,9 +102,10 @@ def test_descriptor_read_through_hidapi_is_byte_exact(coldplug) -> None:
 @pytest.mark.parametrize("bus", [BUS_BLUETOOTH, BUS_I2C], ids=["bluetooth", "i2c"])
 def test_bluetooth_and_i2c_devices_work_like_usb(make_uhid, bus: int) -> None:
     (f,) = [f for f in FILES if f.id.startswith("logitech_m90_")]
-    dev = make_uhid(f.device.descriptor, vid=f.device.vid, pid=f.device.pid, bus=bus)
+    # Its own VID:PID: the coldplugged USB M90 is still there (index order is tested apart).
+    dev = make_uhid(f.device.descriptor, vid=0x1209, pid=0xB000 + bus, bus=bus)
     nodes = dev.create()
-    url = f"hid://{f.device.vid:04x}:{f.device.pid:04x}"
+    url = f"hid://1209:{0xB000 + bus:04x}"
     hd = B.device_from_url(parse_device_url(url), url)
     with hd:
         assert hd.entry is not None and hd.entry.path == nodes.hidraw[0]

@@ -23,6 +23,7 @@ import struct
 import subprocess
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,6 +85,9 @@ class UhidDevice:
         self.started = threading.Event()
         self.opened = 0  # UHID_OPEN minus UHID_CLOSE: readers of the device's nodes
         self.outputs: list[bytes] = []
+        # Called (in the answering thread, after the reply) with the bytes of each
+        # SET_REPORT / OUTPUT request: a test's stand-in for the device's firmware.
+        self.on_request: Callable[[bytes], None] | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -128,8 +132,10 @@ class UhidDevice:
 
         return self._wait(ready, timeout_s, "a bound driver and its device nodes")
 
-    def nodes(self) -> Nodes | None:
-        sysfs = self._find_sysfs()
+    def nodes(self, phys_suffix: str = "") -> Nodes | None:
+        """This device's nodes; with `phys_suffix` (":1"), those of a child HID device
+        a driver made for it (hid-logitech-dj names paired devices so)."""
+        sysfs = self._find_sysfs(phys_suffix)
         if sysfs is None:
             return None
         drv = sysfs / "driver"
@@ -168,10 +174,11 @@ class UhidDevice:
         if n != len(data):
             raise UhidError(f"short write to /dev/uhid ({n} of {len(data)} bytes)")
 
-    def _find_sysfs(self) -> Path | None:
-        for d in SYS_HID.glob(f"{self.bus:04X}:{self.vid:04X}:{self.pid:04X}.*"):
+    def _find_sysfs(self, phys_suffix: str = "") -> Path | None:
+        pattern = "*" if phys_suffix else f"{self.bus:04X}:{self.vid:04X}:{self.pid:04X}.*"
+        for d in SYS_HID.glob(pattern):
             with contextlib.suppress(OSError):
-                if f"HID_PHYS={self.phys}\n" in (d / "uevent").read_text():
+                if f"HID_PHYS={self.phys}{phys_suffix}\n" in (d / "uevent").read_text():
                     return d
         return None
 
@@ -208,13 +215,17 @@ class UhidDevice:
             elif kind == UHID_OUTPUT:
                 size = struct.unpack_from("<H", ev, 4 + 4096)[0]
                 self.outputs.append(ev[4 : 4 + size])
+                if self.on_request is not None:
+                    self.on_request(ev[4 : 4 + size])
             elif kind == UHID_GET_REPORT:
                 (req,) = struct.unpack_from("<I", ev, 4)
                 # No feature reports here: EIO, as a device that stalls the request.
                 self._write(UHID_GET_REPORT_REPLY, struct.pack("<IHH", req, errno.EIO, 0))
             elif kind == UHID_SET_REPORT:
-                (req,) = struct.unpack_from("<I", ev, 4)
+                req, _rnum, _rtype, size = struct.unpack_from("<IBBH", ev, 4)
                 self._write(UHID_SET_REPORT_REPLY, struct.pack("<IH", req, 0))
+                if self.on_request is not None:
+                    self.on_request(ev[12 : 12 + size])
 
 
 def load_modalias(*sysfs: Path) -> list[str]:
