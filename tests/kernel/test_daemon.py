@@ -9,6 +9,7 @@ second (the reconnect backoff is capped at 0.5 s), with the pose kept.
 from __future__ import annotations
 
 import math
+import signal
 import time
 
 from trackballd.stream.client import PoseClient
@@ -61,6 +62,16 @@ def test_daemon_streams_survives_unplug_and_keeps_the_pose(make_uhid, tmp_path) 
                 60,
                 "rotated pose",
             )
+            # Signals while the reader waits in poll(): they land on the main thread
+            # (readers block them), so none looks like an unplug (EINTR).
+            for _ in range(10):
+                d.signal(signal.SIGHUP)
+                uh.send(bytes([0x01, 1, 0, 0]))
+            d.wait_log("reload", timeout=60)
+            _wait(client, lambda: client.received > 0, 5, "pose")
+            assert client.status[URL].status == "connected", client.status
+            assert "lost" not in "".join(d.log_lines), "".join(d.log_lines)
+            before = _newest(client)
             uh.destroy()  # mid-drag: the button is still down
             _wait(client, lambda: client.status.get(URL, None) and
                   client.status[URL].status == "lost", 30, "'lost' status")  # fmt: skip

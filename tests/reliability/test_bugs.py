@@ -18,6 +18,7 @@ import pytest
 
 from trackballd.config import load_config
 from trackballd.devices.logfile import decode_line
+from trackballd.devices.readings import AbsolutePosition, RelativeMotion
 from trackballd.devices.replay import open_recording
 from trackballd.devices.serial.virtual import VirtualSerialTrackball
 from trackballd.errors import ConfigError, LogFormatError
@@ -158,6 +159,20 @@ def test_one_device_with_two_kinds_of_reading() -> None:
     for r in MIXED_KIND_REPRO:
         with contextlib.suppress(ValueError):  # a documented skip would be fine
             p.feed(r)
+
+
+def test_a_device_whose_first_reading_is_absolute_then_relative() -> None:
+    """Found by the pipeline fuzz: a first absolute reading with a button down began a
+    drag before the device had a kind, so the relative readings after it took the
+    relative fast path with the absolute drag (no step) and crashed (TypeError)."""
+    from trackballd.config import config_from_toml
+    from trackballd.controller import Pipeline
+
+    p = Pipeline(config_from_toml("").pipeline_config())
+    p.feed(AbsolutePosition(0, 0, 0, 0, 0, 0, 0.5, False, 1, device_id="a"))
+    p.feed(RelativeMotion(0, 0, 0, 0, 1, device_id="a"))
+    poses = p.feed(RelativeMotion(0, 1, 0, 0, 1, device_id="a"))
+    assert all(abs(sum(c * c for c in q.rbt.r) - 1) < 1e-12 for q in poses)
 
 
 MIXED_LOG = """{"format":"trackballd-log","version":1,"created_ns":0,"meta":{}}

@@ -421,8 +421,10 @@ class Pipeline:
     def _check_kind(self, reading: RelativeMotion | AbsolutePosition | MultiAxis) -> None:
         """A device id whose readings change kind (touchpads send relative and absolute
         reports under one id) starts afresh: its drag ends where it is, no jump."""
-        dev = self._devs.get(reading.device_id)
-        if dev is None or dev.kind == reading.kind:
+        # The device is made here if new, so its first reading sets its kind: a drag
+        # begun by a first absolute reading must end when relative ones follow.
+        dev = self._device(reading.device_id)
+        if dev.kind == reading.kind:
             return
         if dev.kind is not None:
             if dev.drag is not None and dev.drag is self._m._drag:

@@ -73,16 +73,32 @@ BOOT_MOUSE_DESCRIPTOR = bytes.fromhex(
 )
 
 _PRIORITY = (KIND_MULTIAXIS, KIND_ABSOLUTE, KIND_RELATIVE)
+_set = object.__setattr__
 
 
-@dataclass(frozen=True, slots=True)
 class _Src:
-    field: Field
-    index: int
+    """One value of one field: where it sits in the report's bits, read per report.
+
+    The shift, mask, sign bit and null-state range are worked out once here, not on
+    every report (this is the per-report path: an 8 kHz mouse reads it 8000 times a
+    second)."""
+
+    __slots__ = ("_hi", "_lo", "_mask", "_null", "_shift", "_sign", "field", "index")
+
+    def __init__(self, field: Field, index: int) -> None:
+        self.field = field
+        self.index = index
+        self._shift = field.bit_offset + index * field.size
+        self._mask = (1 << field.size) - 1
+        self._sign = 1 << (field.size - 1) if field.logical_min < 0 and field.size else 0
+        self._null = field.has_null_state
+        self._lo, self._hi = field.logical_min, field.logical_max
 
     def get(self, bits: int) -> int | None:
-        v = self.field.extract(bits, self.index)
-        if self.field.has_null_state and not self.field.in_range(v):
+        v = (bits >> self._shift) & self._mask
+        if v & self._sign:
+            v -= self._mask + 1
+        if self._null and not self._lo <= v <= self._hi:
             return None
         return v
 
@@ -93,16 +109,38 @@ class _Buttons:
 
     bits: list[tuple[_Src, int]] = field(default_factory=list)  # variable: (src, bit)
     arrays: list[Field] = field(default_factory=list)  # array fields of button usages
+    # (shift, width, first bit) when the variable buttons are one run of 1-bit values
+    # for consecutive buttons (nearly every mouse): one shift and mask per report.
+    _run: tuple[int, int, int] | None = None
+    _planned: int = -1  # len(bits) when _run was worked out
 
     def __bool__(self) -> bool:
         return bool(self.bits or self.arrays)
 
+    def _plan_run(self) -> tuple[int, int, int] | None:
+        self._planned = len(self.bits)
+        srcs = self.bits
+        if not srcs or any(s.field.size != 1 or s._null for s, _ in srcs):
+            return None
+        shift0, bit0 = srcs[0][0]._shift, srcs[0][1]
+        for k, (src, bit) in enumerate(srcs):
+            if src._shift != shift0 + k or bit != bit0 + k:
+                return None
+        return (shift0, len(srcs), bit0)
+
     def get(self, bits: int) -> int:
+        if self._planned != len(self.bits):
+            self._run = self._plan_run()
         mask = 0
-        for src, bit in self.bits:
-            v = src.get(bits)
-            if v:
-                mask |= 1 << bit
+        run = self._run
+        if run is not None:
+            shift, width, bit0 = run
+            mask = ((bits >> shift) & ((1 << width) - 1)) << bit0
+        else:
+            for src, bit in self.bits:
+                v = src.get(bits)
+                if v:
+                    mask |= 1 << bit
         for f in self.arrays:
             for i in range(f.count):
                 v = f.extract(bits, i)
@@ -492,8 +530,12 @@ class HidDecoder:
     # -- decoding -----------------------------------------------------------
 
     def _stamp(self, r: Motion) -> Motion:
+        # `r` was made a moment ago in this call and has not escaped: setting its slots
+        # is replace() without the copy (~5 us a reading on this path).
         self._seq += 1
-        return replace(r, seq=self._seq, device_id=self.device_id)
+        _set(r, "seq", self._seq)
+        _set(r, "device_id", self.device_id)
+        return r
 
     def feed(self, data: bytes, t_ns: int = 0) -> list[Motion]:
         """Readings from one raw input report (report ID first when the device uses IDs).
@@ -512,7 +554,9 @@ class HidDecoder:
         bits = int.from_bytes(payload, "little")
         out: list[Motion] = []
         for plan in plans:
-            st = self._state.setdefault(plan.app_index, _AppState())
+            st = self._state.get(plan.app_index)
+            if st is None:  # not setdefault: it would build an _AppState every report
+                st = self._state[plan.app_index] = _AppState()
             if plan.buttons:
                 st.buttons = plan.buttons.get(bits)
             if plan.kind == KIND_RELATIVE:
