@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run the daemon: read devices, stream poses",
         description="Read the configured pointing devices, turn their motion into rigid-body "
         "poses and stream them to clients (trackballd view, trackballd tail, opentrack, "
-        "libspnav applications).",
+        "libspnav applications, web pages, OSC tools).",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -53,6 +53,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="send the target's pose to opentrack's UDP input (default port 4242)",
     )
     p.add_argument("--spnav-socket", metavar="PATH", help="serve libspnav clients on PATH")
+    p.add_argument(
+        "--web",
+        nargs="?",
+        const="127.0.0.1:8765",
+        metavar="HOST:PORT",
+        help="serve the live page, trackballd.js and the /ws pose stream (default "
+        "127.0.0.1:8765; open http://127.0.0.1:8765/)",
+    )
+    p.add_argument(
+        "--osc",
+        metavar="[HOST:]PORT",
+        help="send poses as OSC (/trackballd/pose) over UDP (host default 127.0.0.1)",
+    )
     p.set_defaults(func=run)
 
 
@@ -73,6 +86,12 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     if args.spnav_socket:
         flags["outputs.spnav.enabled"] = True
         flags["outputs.spnav.socket"] = args.spnav_socket
+    if args.web:
+        flags["outputs.websocket.enabled"] = True
+        flags["outputs.websocket.listen"] = args.web
+    if args.osc:
+        flags["outputs.osc.enabled"] = True
+        flags["outputs.osc.send_to"] = args.osc if ":" in args.osc else f"127.0.0.1:{args.osc}"
     return overrides_from_dotted(flags)
 
 

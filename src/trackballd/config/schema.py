@@ -407,10 +407,63 @@ class SpnavOutput(_Model):
     sensitivity: PositiveFloat = 1.0
 
 
+def _check_origin(v: str) -> str:
+    scheme, sep, rest = v.partition("://")
+    if scheme not in ("http", "https") or not sep or not rest or "/" in rest.rstrip("/"):
+        raise ValueError(f"an origin is http(s)://HOST[:PORT] with no path, got {v!r}")
+    return v.rstrip("/")
+
+
+def _check_web_token(v: str | None) -> str | None:
+    if v is not None and (not v.isprintable() or any(c.isspace() for c in v)):
+        raise ValueError("a token is printable text without spaces")
+    return v
+
+
+class WebsocketOutput(_Model):
+    """`[outputs.websocket]`: the built-in page, the ES module and the /ws pose stream
+    (docs/web.md). Loopback only unless `token` is set."""
+
+    enabled: bool = False
+    listen: Annotated[str, AfterValidator(_check_tcp)] = "127.0.0.1:8765"
+    token: (
+        Annotated[
+            str,
+            Field(min_length=MIN_TOKEN_LENGTH, max_length=128),
+            AfterValidator(_check_web_token),
+        ]
+        | None
+    ) = None
+    origins: list[Annotated[str, AfterValidator(_check_origin)]] = Field(default_factory=list)
+    allowed_hosts: list[Annotated[str, Field(min_length=1, max_length=260)]] = Field(
+        default_factory=list
+    )
+    max_clients: Annotated[int, Field(ge=1, le=1024)] = 64
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return parse_host_port(self.listen)
+
+
+class OscOutput(_Model):
+    """`[outputs.osc]`: OSC over UDP, /trackballd/pose per pose, a bundle per batch."""
+
+    enabled: bool = False
+    send_to: Annotated[str, AfterValidator(_check_tcp)] = "127.0.0.1:9000"
+    max_rate_hz: Annotated[float, Field(ge=0, le=10_000)] = 120.0  # 0 = every batch
+    bridge_quat: bool = False  # also opentrack's /bridge/quat w x y z for the selected target
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return parse_host_port(self.send_to)
+
+
 class OutputsSection(_Model):
     stream: StreamOutput = Field(default_factory=StreamOutput)
     opentrack: OpentrackOutput = Field(default_factory=OpentrackOutput)
     spnav: SpnavOutput = Field(default_factory=SpnavOutput)
+    websocket: WebsocketOutput = Field(default_factory=WebsocketOutput)
+    osc: OscOutput = Field(default_factory=OscOutput)
 
 
 # ----- the document ---------------------------------------------------------------
@@ -513,6 +566,16 @@ def cross_key_problems(config: Config) -> list[tuple[Key, str]]:
                 f"{stream.tcp!r} is not a loopback address, so outputs.stream.token is "
                 f"required (at least {MIN_TOKEN_LENGTH} characters; e.g. the output of "
                 "python3 -c 'import secrets; print(secrets.token_urlsafe())')",
+            )
+        )
+
+    web = config.outputs.websocket
+    if web.enabled and not is_loopback_host(web.address[0]) and web.token is None:
+        out.append(
+            (
+                ("outputs", "websocket", "listen"),
+                f"{web.listen!r} is not a loopback address, so outputs.websocket.token is "
+                f"required (at least {MIN_TOKEN_LENGTH} characters)",
             )
         )
 

@@ -112,6 +112,8 @@ class Daemon:
         self.server: PoseServer | None = None
         self.opentrack: OpenTrackOutput | None = None
         self.spnav: Any = None
+        self.web: Any = None  # stream.webserver.WebServer, imported only when enabled
+        self.osc: Any = None  # stream.osc.OscOutput, likewise
         self.recorder: LogWriter | None = None
         self.runners: dict[str, _Runner] = {}
         self._queue: deque[list[Reading]] = deque()
@@ -196,6 +198,55 @@ class Daemon:
             )
             await self.spnav.start()
             log.info("spacenavd-compatible output on %s", s.socket)
+        if out.websocket.enabled:
+            from ..stream.webserver import WebServer
+
+            w = out.websocket
+            host, port = w.address
+            self.web = WebServer(
+                host,
+                port,
+                token=w.token,
+                origins=w.origins,
+                allowed_hosts=w.allowed_hosts,
+                control_handler=self._on_control,
+                max_clients=w.max_clients,
+            )
+            await self.web.start()
+            self._web_state()
+        if out.osc.enabled:
+            from ..stream.osc import OscOutput
+
+            o2 = out.osc
+            self.osc = OscOutput(
+                *o2.address,
+                max_rate_hz=o2.max_rate_hz,
+                bridge_target=self.pipeline.target if o2.bridge_quat else None,
+            )
+            log.info("OSC output to %s", o2.send_to)
+
+    def _web_state(self) -> None:
+        """What the web page shows beside the poses: mode, target, the scene's defaults."""
+        if self.web is None:
+            return
+        cfg = self.pipeline.config
+        vp = cfg.viewport
+
+        def rbt(r: Any) -> dict[str, list[float]]:
+            return {"t": list(r.t), "q": list(r.r)}
+
+        self.web.publish_state(
+            mode=self.pipeline.mode(),
+            target=self.pipeline.target,
+            scene={
+                "eye": rbt(cfg.eye),
+                "objects": [rbt(o) for o in cfg.objects],
+                "fovy_deg": vp.fovy_deg,
+                "z_near": vp.z_near,
+                "z_far": vp.z_far,
+                "sphere_radius": cfg.sphere_radius,
+            },
+        )
 
     def _start_recording(self) -> None:
         path = self.config.daemon.record
@@ -234,6 +285,10 @@ class Daemon:
             await self.spnav.close()
         if self.opentrack is not None:
             self.opentrack.close()
+        if self.osc is not None:
+            self.osc.close()
+        if self.web is not None:
+            await self.web.close()
         if self.server is not None:
             await self.server.close()
 
@@ -304,6 +359,8 @@ class Daemon:
         if self.server is not None:
             # Now, not on the next loop iteration: that would cost every pose a loop turn.
             self.server.flush()
+        if self.osc is not None:
+            self.osc.flush()  # one bundle per drain
         if self.recorder is not None:
             self._flush_recording()
 
@@ -326,6 +383,10 @@ class Daemon:
                     server.publish_status(
                         runner.entry.device_id, Status.CONNECTED.value, "data again"
                     )
+                if self.web is not None:
+                    self.web.publish_status(
+                        runner.entry.device_id, Status.CONNECTED.value, "data again"
+                    )
         feed = pipeline.feed
         superseded = self._superseded
         for r in batch:
@@ -337,6 +398,8 @@ class Daemon:
                     runner.stats.readings -= 1  # a status is not a reading
                 if server is not None:
                     server.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
+                if self.web is not None:
+                    self.web.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
             elif spnav is not None:
                 self._buttons_changed(r.device_id, r.buttons)
             try:
@@ -380,6 +443,10 @@ class Daemon:
             self.server.publish(p, superseded=superseded)
         if self.opentrack is not None:
             self.opentrack.publish(p)
+        if self.web is not None:
+            self.web.publish(p, superseded=superseded)
+        if self.osc is not None:
+            self.osc.publish(p)
         if self.spnav is not None and p.target == self.pipeline.target:
             eye = self.pipeline.manipulator.pose(EYE_TARGET)
             self.spnav.update(p.rbt, p.t_ns, frame=eye)
@@ -450,6 +517,10 @@ class Daemon:
             self._record(ctl)
         for p in poses:
             self._publish(p)
+        self._web_state()
+        if self.osc is not None:
+            self.osc.bridge_target = pipeline.target if self.osc.bridge_target is not None else None
+            self.osc.flush()
 
     # ----- reload and housekeeping ---------------------------------------------
     def _on_sighup(self) -> None:
@@ -503,6 +574,7 @@ class Daemon:
                 self._start_device(entry)
             except TrackballdError as e:
                 log.error("SIGHUP: %s: %s", dev_id, e)
+        self._web_state()
         log.info(
             "SIGHUP: reloaded (%d added, %d removed, %d changed, %d unchanged)",
             len(diff.added),
@@ -529,3 +601,5 @@ class Daemon:
                     st.stale = True
                     if self.server is not None:
                         self.server.publish_status(dev_id, Status.STALE.value, "no data")
+                    if self.web is not None:
+                        self.web.publish_status(dev_id, Status.STALE.value, "no data")

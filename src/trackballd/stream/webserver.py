@@ -50,6 +50,10 @@ from . import protocol as P
 from . import webproto as W
 
 log = logging.getLogger(__name__)
+# The library logs every HTTP response and close at INFO; ours say what matters.
+_lib_log = logging.getLogger("trackballd.stream.websockets")
+if _lib_log.level == logging.NOTSET:
+    _lib_log.setLevel(logging.WARNING)
 
 ControlHandler = Callable[[P.ControlMessage], Awaitable[None] | None]
 
@@ -444,6 +448,8 @@ class WebServer:
             # still sends Host: evil.example.
             return self._refuse(conn, 421, f"Host {host!r} is not a name of this server", req)
         path, _, query = req.path.partition("?")
+        if path == "/favicon.ico":
+            return Response(204, "No Content", Headers([("Content-Length", "0")]))
         if path == "/ws":
             return self._check_ws(conn, req, query)
         f = _FILES.get(path)
@@ -463,6 +469,7 @@ class WebServer:
                 (
                     "Content-Security-Policy",
                     f"default-src 'self'; connect-src 'self' ws://{host}; "
+                    "style-src 'self' 'unsafe-inline'; "
                     "frame-ancestors 'none'; base-uri 'none'",
                 ),
                 ("Connection", "close"),
