@@ -69,7 +69,7 @@ def osc_bundles(poses: Iterable[Pose], bridge_target: int | None = None) -> list
             if count and size + n > MAX_DATAGRAM:
                 out.append(builder.build().dgram)
                 builder, size, count = OscBundleBuilder(IMMEDIATELY), 16, 0
-            builder.add_content(msg)  # type: ignore[arg-type]
+            builder.add_content(msg)
             size += n
             count += 1
     if count:
