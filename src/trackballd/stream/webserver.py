@@ -475,6 +475,10 @@ class WebServer:
                 ("Connection", "close"),
             ]
         )
+        if name == "trackballd.js":
+            # The module is public code for other pages to import (a cross-origin module
+            # script needs CORS); what it connects to is still guarded by the Origin check.
+            headers["Access-Control-Allow-Origin"] = "*"
         return Response(200, "OK", headers, body)
 
     def _check_ws(self, conn: ServerConnection, req: Request, query: str) -> Response | None:
