@@ -276,7 +276,7 @@ class _OtherSite(http.server.BaseHTTPRequestHandler):
 
     daemon_port = 0
 
-    def do_GET(self) -> None:  # noqa: N802 (http.server's name)
+    def do_GET(self) -> None:
         p = self.daemon_port
         body = f"""<!doctype html><title>other site</title><script type="module">
           import {{ connect }} from "http://127.0.0.1:{p}/trackballd.js";
