@@ -359,6 +359,8 @@ class Daemon:
         if self.server is not None:
             # Now, not on the next loop iteration: that would cost every pose a loop turn.
             self.server.flush()
+        if self.web is not None:
+            self.web.flush()
         if self.osc is not None:
             self.osc.flush()  # one bundle per drain
         if self.recorder is not None:

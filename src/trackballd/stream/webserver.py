@@ -43,6 +43,7 @@ from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
+from websockets.protocol import State
 
 from ..controller import Pose
 from ..errors import ConfigError, ProtocolError, TrackballdError
@@ -123,15 +124,17 @@ class _WebClient:
         self.sent = 0
         self.superseded = 0
         self.closing = False
+        self.sending = False
 
     def offer(self, target: int, text: str, binary: bytes | None, superseded: int) -> None:
+        """Latest wins: replace this target's unsent pose; keep publish order across targets."""
         if not self.sub.wants(target):
             return
         if self.pending.pop(target, None) is not None:
             superseded += 1
         self.superseded += superseded
         self.pending[target] = binary if self.fmt == "binary" and binary is not None else text
-        self.wake.set()
+        self.server._dirty()
 
     def send_reliable(self, text: str) -> None:
         if self.closing:
@@ -141,7 +144,7 @@ class _WebClient:
             self.abort()
             return
         self.reliable.append(text)
-        self.wake.set()
+        self.server._dirty()
 
     def subscribe(self, sub: P.Subscribe) -> None:
         self.sub = sub
@@ -159,7 +162,60 @@ class _WebClient:
 
     def _timer_fired(self) -> None:
         self.timer = None
-        self.wake.set()
+        self.flush()
+
+    def _take(self) -> list[str | bytes]:
+        """Everything due now, in order: replies and statuses, the heartbeat, then the
+        poses unless the rate cap holds them back (then a timer is armed for them)."""
+        out: list[str | bytes] = []
+        if self.reliable:
+            out.extend(self.reliable)
+            self.reliable.clear()
+        if self.heartbeat is not None:
+            out.append(self.heartbeat)
+            self.heartbeat = None
+        if self.pending:
+            loop = self.server._loop
+            now = loop.time() if self.min_interval else 0.0
+            if now < self.next_send:
+                if self.timer is None:
+                    self.timer = loop.call_at(self.next_send, self._timer_fired)
+            else:
+                if self.min_interval:
+                    self.next_send = now + self.min_interval
+                out.extend(self.pending.values())
+                self.pending.clear()
+        return out
+
+    def flush(self) -> None:
+        """Write what is due now, in this loop turn, if the connection can take it; else
+        leave it to the sender task, which waits for the connection to drain."""
+        if self.closing:
+            return
+        t = self.ws.transport
+        proto = self.ws.protocol
+        if (
+            self.sending
+            or t is None
+            or proto.state is not State.OPEN
+            or t.get_write_buffer_size() > _WRITE_LIMIT
+        ):
+            self.wake.set()
+            return
+        msgs = self._take()
+        if not msgs:
+            return
+        # The library's own sans-I/O protocol frames them; written straight to the transport
+        # as its send() would, minus a task switch per message.
+        for m in msgs:
+            if isinstance(m, str):
+                proto.send_text(m.encode("utf-8"))
+            else:
+                proto.send_binary(m)
+        for data in proto.data_to_send():
+            if data:
+                t.write(data)
+        self.sent += len(msgs)
 
     async def _send(self, msg: str | bytes) -> None:
         # A client whose connection takes nothing for stall_timeout_s is gone.
@@ -168,29 +224,21 @@ class _WebClient:
         self.sent += 1
 
     async def sender(self) -> None:
-        loop = asyncio.get_running_loop()
+        """Sends while the connection is slow: each send waits for it to drain."""
         try:
             while not self.closing:
                 await self.wake.wait()
                 self.wake.clear()
-                while self.reliable:
-                    await self._send(self.reliable.popleft())
-                if self.heartbeat is not None:
-                    hb, self.heartbeat = self.heartbeat, None
-                    await self._send(hb)
-                if not self.pending:
-                    continue
-                now = loop.time()
-                if now < self.next_send:
-                    if self.timer is None:
-                        self.timer = loop.call_at(self.next_send, self._timer_fired)
-                    continue
-                if self.min_interval:
-                    self.next_send = now + self.min_interval
-                frames = list(self.pending.values())
-                self.pending.clear()
-                for f in frames:
-                    await self._send(f)
+                self.sending = True
+                try:
+                    while not self.closing:
+                        msgs = self._take()
+                        if not msgs:
+                            break
+                        for m in msgs:
+                            await self._send(m)
+                finally:
+                    self.sending = False
         except TimeoutError:
             log.info(
                 "web %s: dropped (not reading for %g s)", self.peer, self.server.stall_timeout_s
@@ -250,6 +298,8 @@ class WebServer:
         self.max_clients = max_clients
         self.send_buffer = send_buffer
         self._server: Server | None = None
+        self._loop: asyncio.AbstractEventLoop = None  # type: ignore[assignment]  # start()
+        self._flush_handle: asyncio.Handle | None = None
         self._clients: dict[_WebClient, None] = {}
         self._hb_task: asyncio.Task[None] | None = None
         self._changed = asyncio.Event()
@@ -268,6 +318,7 @@ class WebServer:
     async def start(self) -> None:
         if self._server is not None:
             raise ProtocolError("WebServer.start() called twice")
+        self._loop = asyncio.get_running_loop()
         for name, _ctype in _FILES.values():
             self._assets[name] = read_asset(name)
         try:
@@ -416,8 +467,22 @@ class WebServer:
             c.send_reliable(text)
         return idx
 
+    def _dirty(self) -> None:
+        if self._flush_handle is None and not self._closed:
+            self._flush_handle = self._loop.call_soon(self._flush_all)
+
+    def _flush_all(self) -> None:
+        self._flush_handle = None
+        for c in list(self._clients):
+            c.flush()
+
     def flush(self) -> None:
-        """For symmetry with PoseServer: each client's sender already wakes on publish."""
+        """Write what is pending now rather than at the end of this loop iteration
+        (the daemon calls it once per drain, as it does PoseServer's)."""
+        h = self._flush_handle
+        if h is not None:
+            h.cancel()
+            self._flush_all()
 
     # ----- HTTP ----------------------------------------------------------------------
     def _allowed_hosts(self) -> set[str]:
@@ -596,7 +661,7 @@ class WebServer:
             devices = {d: s["status"] for d, s in self._status.items()}
             for c in self._clients:
                 c.heartbeat = W.heartbeat_json(t_ns, self._last_seq, c.superseded, devices)
-                c.wake.set()
+            self._dirty()
 
 
 def _peer(conn: ServerConnection) -> str:
