@@ -93,9 +93,9 @@ def _ws_client(url: str, out: str, seconds: float, n: int, rate: int) -> None:
 
 
 def _spawn(kind: str, addr: str, out: str, seconds: float, n: int = 1, rate: int = 0):
+    args = ["--client", kind, addr, out, str(seconds), str(n), str(rate)]
     return subprocess.Popen(
-        [sys.executable, "-m", "bench.bench_web", "--client", kind, addr, out, str(seconds)]
-        + [str(n), str(rate)],
+        [sys.executable, "-m", "bench.bench_web", *args],
         cwd=ROOT,
         env={**os.environ, "PYTHONPATH": str(ROOT / "src")},
     )
