@@ -490,7 +490,10 @@ class WebServer:
         names = {"127.0.0.1", "localhost", "::1", self.host.lower(), *self._extra_hosts}
         names.discard("0.0.0.0")
         names.discard("::")
-        return {_host_port(n, p) for n in names} | {n for n in self._extra_hosts if ":" in n}
+        out = {_host_port(n, p) for n in names} | {n for n in self._extra_hosts if ":" in n}
+        if p == 80:  # browsers leave the default port out of Host and Origin
+            out |= {f"[{n}]" if ":" in n else n for n in names}
+        return out
 
     def _allowed_origins(self) -> set[str]:
         return {f"http://{h}" for h in self._allowed_hosts()} | self._extra_origins
