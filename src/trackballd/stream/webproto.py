@@ -190,11 +190,13 @@ def parse_client_message(data: str | bytes) -> WebEvent:
     """One client message (a WebSocket message) into a control event or an error. Never raises."""
     if isinstance(data, bytes):
         return _err(P.ErrorCode.BAD_FRAMING, "client messages are JSON text, not binary")
-    if len(data) > MAX_CLIENT_MESSAGE:
+    size = len(data) if data.isascii() else len(data.encode("utf-8", "surrogatepass"))
+    if size > MAX_CLIENT_MESSAGE:
         return _err(
             P.ErrorCode.OVER_CAP,
-            f"message of {len(data)} characters is over the {MAX_CLIENT_MESSAGE}-byte cap",
+            f"message of {size} bytes is over the {MAX_CLIENT_MESSAGE}-byte cap",
         )
+
     try:
         obj = json.loads(data, parse_constant=_refuse_constant)
     except (ValueError, RecursionError) as e:

@@ -500,7 +500,12 @@ class WebServer:
 
     def _refuse(self, conn: ServerConnection, status: int, why: str, req: Request) -> Response:
         self.refused += 1
-        log.warning("web: refused %s %s from %s: %s", "GET", req.path[:80], _peer(conn), why)
+        # A hostile page may retry forever: the first refusals are logged, then every 1000th.
+        if self.refused <= 20 or self.refused % 1000 == 0:
+            path = req.path.partition("?")[0][:80]  # never the query: it may hold a token
+            log.warning(
+                "web: refused GET %s from %s (%d so far): %s", path, _peer(conn), self.refused, why
+            )
         return conn.respond(status, why + "\n")
 
     def _process_request(self, conn: ServerConnection, req: Request) -> Response | None:
@@ -522,7 +527,7 @@ class WebServer:
             return self._check_ws(conn, req, query)
         f = _FILES.get(path)
         if f is None:
-            return self._refuse(conn, 404, f"no such page {path!r}; try / or /ws", req)
+            return self._refuse(conn, 404, f"no such page {path[:80]!r}; try / or /ws", req)
         if "upgrade" in req.headers.get("Connection", "").lower():
             return self._refuse(conn, 400, f"{path} is not a WebSocket endpoint; use /ws", req)
         name, ctype = f
