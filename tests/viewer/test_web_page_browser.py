@@ -106,7 +106,8 @@ def web_daemon(tmp_path: Path) -> Iterator[Any]:
         sock = tempfile.mktemp(prefix="tbw", suffix=".sock", dir="/tmp")
         env = dict(os.environ, HOME=str(tmp_path), XDG_CONFIG_HOME=str(tmp_path / "xdg"))
         cmd = [sys.executable, "-m", "trackballd", "run", "--config", str(cfg), "--socket", sock]
-        cmd += ["--device", device, "--web", "127.0.0.1:0", *extra]
+        web = [] if "--web" in extra else ["--web", "127.0.0.1:0"]
+        cmd += ["--device", device, *web, *extra]
         proc = subprocess.Popen(
             cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env
         )
@@ -337,3 +338,67 @@ def test_an_origin_in_the_allow_list_may_connect(page: Any, web_daemon: Any) -> 
     finally:
         srv.shutdown()
         srv.server_close()
+
+
+def test_the_module_reorders_quaternions_for_three_js_and_reads_binary_poses(
+    page: Any, web_daemon: Any
+) -> None:
+    from trackballd.stream import protocol as P
+
+    d = web_daemon("sim://circle?rate=250")
+    open_page(page, d.url)
+    frame = P.encode_pose(7, 123456789, 1, 2, (1.5, -2.0, 0.25), (0.5, 0.5, -0.5, 0.5))
+    got = page.evaluate(
+        """async (bytes) => {
+          const m = await import('/trackballd.js');
+          const calls = {};
+          const obj = {position: {set: (...a) => { calls.position = a; }},
+                       quaternion: {set: (...a) => { calls.quaternion = a; }}};
+          const pose = m.decodeBinaryPose(new Uint8Array(bytes).buffer, ['sim0', 'mouse1']);
+          m.applyPose(pose, obj);
+          return {pose, calls, matrix: Array.from(m.poseMatrix(pose))};
+        }""",
+        list(frame),
+    )
+    assert got["pose"] == {
+        "seq": 7,
+        "t_ns": 123456789,
+        "device": "mouse1",
+        "target": 2,
+        "t": [1.5, -2.0, 0.25],
+        "q": [0.5, 0.5, -0.5, 0.5],
+    }
+    assert got["calls"]["position"] == [1.5, -2.0, 0.25]
+    assert got["calls"]["quaternion"] == [0.5, -0.5, 0.5, 0.5]  # three.js: x, y, z, w
+    from trackballd.geometry import rigtform_to_matrix
+
+    want = rigtform_to_matrix(RigTForm((1.5, -2.0, 0.25), Quat(0.5, 0.5, -0.5, 0.5)))
+    np.testing.assert_allclose(np.array(got["matrix"]).reshape(4, 4).T, want, atol=1e-6)
+
+
+def test_the_page_reconnects_when_the_daemon_comes_back(page: Any, web_daemon: Any) -> None:
+    d = web_daemon("sim://circle?rate=250")
+    port = d.port
+    open_page(page, d.url)
+    status = "document.getElementById('hud').dataset.status"
+    page.wait_for_function(f"{status} === 'connected'")
+    d.proc.send_signal(signal.SIGTERM)
+    d.proc.wait(15)
+    page.wait_for_function(f"{status} === 'no daemon'", timeout=10000)
+    d2 = web_daemon("sim://circle?rate=250", "--web", f"127.0.0.1:{port}")
+    assert d2.port == port
+    page.wait_for_function(f"{status} === 'connected'", timeout=10000)
+    seq = page.evaluate("window.trackballdView.snapshot().seq")
+    page.wait_for_function(f"window.trackballdView.snapshot().seq > {seq}")
+
+
+def test_with_a_token_the_page_needs_it_in_its_fragment(page: Any, web_daemon: Any) -> None:
+    token = "browser-test-token-0123"
+    d = web_daemon("sim://circle?rate=250", config=f'[outputs.websocket]\ntoken = "{token}"\n')
+    page.goto(d.url)  # no token: the handshake is refused, the page keeps trying
+    d.wait_log("missing or wrong token")
+    assert not page.evaluate("window.trackballdView.connected")
+    assert page.inner_text("#hud").count("no daemon") == 1
+    page.goto(f"{d.url}#token={token}")
+    page.reload()
+    page.wait_for_function("window.trackballdView.connected", timeout=10000)
