@@ -18,8 +18,9 @@ from websockets.sync.client import ClientConnection, connect
 
 from trackballd.controller import Pose
 from trackballd.errors import ConfigError
+from trackballd.geometry import RigTForm
 from trackballd.stream import protocol as P
-from trackballd.stream import webproto as W
+from trackballd.stream.jsonfmt import pose_from_json
 from trackballd.stream.webserver import WebServer, read_asset
 
 from .streamkit import LoopThread, pose
@@ -93,7 +94,8 @@ def recv_until(c: ClientConnection, pred: Callable[[dict[str, Any]], bool], limi
 
 
 def poses_of(msgs: list[dict[str, Any]]) -> list[Pose]:
-    return [W.pose_from_json(m) for m in msgs if m["type"] == "pose"]
+    # the pose message is the pose JSON line plus a type: the line reader parses it
+    return [pose_from_json(json.dumps(m)) for m in msgs if m["type"] == "pose"]
 
 
 def http_get(port: int, path: str, host: str | None = None) -> tuple[int, dict[str, str], bytes]:
@@ -496,3 +498,14 @@ def test_a_stalled_client_holds_one_pose_per_target(make_web) -> None:
         assert seqs == sorted(seqs)
     finally:
         c.close()
+
+
+def test_a_non_finite_pose_is_skipped_and_the_stream_goes_on(make_web) -> None:
+    h = make_web()
+    with h.connect() as c:
+        recv_json(c)
+        bad = Pose(1, 1, "sim0", 1, RigTForm((float("nan"), 0.0, 0.0)))
+        h.publish(bad, pose(2))
+        got = poses_of(recv_until(c, lambda m: m.get("seq") == 2))
+    assert [p.seq for p in got] == [2]
+    assert h.server.unencodable == 1

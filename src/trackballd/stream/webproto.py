@@ -29,6 +29,7 @@ from urllib.parse import parse_qs
 from ..controller import Pose
 from ..geometry import Quat, RigTForm
 from . import protocol as P
+from .jsonfmt import pose_to_json
 
 WEB_PROTOCOL_VERSION: Final = 1
 MAX_CLIENT_MESSAGE: Final = 1024
@@ -54,35 +55,15 @@ def _dumps(obj: Mapping[str, Any]) -> str:
 
 # ----- server -> client -----------------------------------------------------------
 def pose_json(p: Pose) -> str:
-    """One pose as the JSON text message. Floats are written with repr (round-trip exact)."""
-    (tx, ty, tz), (w, x, y, z) = p.rbt
-    return (
-        f'{{"type":"pose","seq":{p.seq},"t_ns":{p.t_ns},"device":{json.dumps(p.device_id)},'
-        f'"target":{p.target},"q":[{w!r},{x!r},{y!r},{z!r}],"t":[{tx!r},{ty!r},{tz!r}]}}'
-    )
+    """One pose as the JSON text message: the pose JSON line (`jsonfmt`) with a `type`.
+
+    Raises ValueError for non-finite numbers (JSON has none)."""
+    return '{"type":"pose",' + pose_to_json(p)[1:]
 
 
 def pose_binary(p: Pose, device_index: int) -> bytes:
     """The 80-byte POSE frame of docs/protocol.md, for `?format=binary` clients."""
     return P.encode_pose_of(p, device_index)
-
-
-def pose_from_json(obj: Mapping[str, Any]) -> Pose:
-    """A pose message back into a `Pose` (tests, Python clients). Raises ValueError."""
-    try:
-        t = tuple(float(c) for c in obj["t"])
-        q = tuple(float(c) for c in obj["q"])
-        if len(t) != 3 or len(q) != 4:
-            raise ValueError("t has 3 and q 4 components")
-        return Pose(
-            int(obj["seq"]),
-            int(obj["t_ns"]),
-            str(obj["device"]),
-            int(obj["target"]),
-            RigTForm((t[0], t[1], t[2]), Quat(q[0], q[1], q[2], q[3])),
-        )
-    except (KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"not a pose message: {e}") from None
 
 
 def welcome_json(

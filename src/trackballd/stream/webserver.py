@@ -29,7 +29,6 @@ import asyncio
 import contextlib
 import hmac
 import inspect
-import ipaddress
 import logging
 import socket
 import time
@@ -49,6 +48,7 @@ from ..controller import Pose
 from ..errors import ConfigError, ProtocolError, TrackballdError
 from . import protocol as P
 from . import webproto as W
+from .server import _is_loopback  # one loopback rule for the TCP and web listeners
 
 log = logging.getLogger(__name__)
 # The library logs every HTTP response and close at INFO; ours say what matters.
@@ -76,15 +76,6 @@ _FILES: dict[str, tuple[str, str]] = {
 def read_asset(name: str) -> bytes:
     """A file of the built-in page, from package data."""
     return resources.files("trackballd").joinpath("data", "web", name).read_bytes()
-
-
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 def _host_port(host: str, port: int) -> str:
@@ -313,6 +304,7 @@ class WebServer:
         self._last_seq = 0
         self.published = 0
         self.refused = 0
+        self.unencodable = 0
 
     # ----- lifecycle ---------------------------------------------------------------
     async def start(self) -> None:
@@ -423,10 +415,16 @@ class WebServer:
         """Offer `pose` to every client; never blocks. Latest wins per (client, target)."""
         if self._closed:
             return
+        try:
+            text = W.pose_json(pose)
+        except ValueError as e:  # NaN or infinity: JSON cannot carry it
+            self.unencodable += 1
+            if self.unencodable == 1 or self.unencodable % 1000 == 0:
+                log.warning("web: pose not sent (%d so far): %s", self.unencodable, e)
+            return
         idx = self._devices.get(pose.device_id)
         if idx is None:
             idx = self._add_device(pose.device_id)
-        text = W.pose_json(pose)
         binary = W.pose_binary(pose, idx)
         self._last[pose.target] = (text, binary)
         self._last_seq = pose.seq
