@@ -33,6 +33,7 @@ RATE_HZ = 1000
 LAT_S = 5.0
 CPU_S = 5.0
 WARMUP_S = 1.0
+ROUNDS = 3
 CHROMIUM = "/usr/bin/chromium"
 
 
@@ -153,31 +154,45 @@ def _pcts(xs: np.ndarray) -> tuple[float, float]:
     return float(np.percentile(xs, 50)), float(np.percentile(xs, 99))
 
 
-def _latency(d: str, daemon: Daemon) -> list[list[str]]:
+def _latency_round(d: str, daemon: Daemon, k: int) -> tuple[np.ndarray, np.ndarray]:
     secs = WARMUP_S + LAT_S
-    u_out, w_out = os.path.join(d, "u.npy"), os.path.join(d, "w.npy")
+    u_out, w_out = os.path.join(d, f"u{k}.npy"), os.path.join(d, f"w{k}.npy")
     u = _spawn("unix", daemon.sock, u_out, secs)
     w = _spawn("ws", daemon.ws_url, w_out, secs)
     u.wait(secs + 30)
     w.wait(secs + 30)
-    lu, lw = np.load(u_out), np.load(w_out)
     # drop the warm-up: the first second's worth of poses
-    lu, lw = lu[RATE_HZ:], lw[RATE_HZ:]
-    (u50, u99), (w50, w99) = _pcts(lu), _pcts(lw)
+    return np.load(u_out)[RATE_HZ:], np.load(w_out)[RATE_HZ:]
+
+
+def _latency(d: str, daemon: Daemon) -> list[list[str]]:
+    """ROUNDS rounds; the medians over rounds (this VM stalls now and then, so one round's
+    p99 says more about its neighbours than about us)."""
+    rounds = [_latency_round(d, daemon, k) for k in range(ROUNDS)]
+    u = np.array([_pcts(lu) for lu, _ in rounds])  # (round, [p50, p99])
+    w = np.array([_pcts(lw) for _, lw in rounds])
+    ratio = w / u
+    (u50, u99), (w50, w99) = np.median(u, axis=0), np.median(w, axis=0)
+    r50, r99 = np.median(ratio, axis=0)
+    per_round = ", ".join(f"{a:.2f}x / {b:.2f}x" for a, b in ratio)
+    n_u = np.mean([len(lu) for lu, _ in rounds]) / LAT_S
+    n_w = np.mean([len(lw) for _, lw in rounds]) / LAT_S
     return [
         [
             "Unix socket, PoseClient",
             f"{u50:.0f} us",
             f"{u99:.0f} us",
             "1.00x / 1.00x",
-            f"{len(lu) / LAT_S:.0f}/s",
+            "",
+            f"{n_u:.0f}/s",
         ],
         [
             "WebSocket /ws, websockets client (JSON)",
             f"{w50:.0f} us",
             f"{w99:.0f} us",
-            f"{w50 / u50:.2f}x / {w99 / u99:.2f}x",
-            f"{len(lw) / LAT_S:.0f}/s",
+            f"{r50:.2f}x / {r99:.2f}x",
+            per_round,
+            f"{n_w:.0f}/s",
         ],
     ]
 
@@ -252,11 +267,12 @@ def run() -> str:
             f"Real `trackballd run --web` on the simulator at {RATE_HZ} Hz, read-stamped, with "
             "bench_daemon's circle script (a pose per reading). Latency: "
             "receive time - reading time, both clients connected to the same daemon at the "
-            f"same time, each in its own process, {LAT_S:g} s after {WARMUP_S:g} s warm-up. "
+            f"same time, each in its own process, {LAT_S:g} s after {WARMUP_S:g} s warm-up, "
+            f"{ROUNDS} rounds (medians of the rounds' percentiles and ratios). "
             "Goal: the WebSocket within 2x the Unix stream. The coalescing window (1000 us) "
             "gives ~1000 poses/s to a client that keeps up. Load average at the end: "
             f"{load:.1f} on {os.cpu_count()} cores (p99 is this shared VM's stalls).",
-            table(["path", "p50", "p99", "ratio p50 / p99", "poses at client"], lat),
+            table(["path", "p50", "p99", "ratio p50 / p99", "each round", "poses at client"], lat),
             f"Daemon CPU (one core) over {CPU_S:g} s, {RATE_HZ} Hz input, clients in one "
             "other process:",
             table(["clients", "daemon CPU", "WebSocket poses"], cpu),
