@@ -356,7 +356,10 @@ def test_the_module_reorders_quaternions_for_three_js_and_reads_binary_poses(
                        quaternion: {set: (...a) => { calls.quaternion = a; }}};
           const pose = m.decodeBinaryPose(new Uint8Array(bytes).buffer, ['sim0', 'mouse1']);
           m.applyPose(pose, obj);
-          return {pose, calls, matrix: Array.from(m.poseMatrix(pose))};
+          const c = m.connect(location.origin + '/');  // the page's address works too
+          const url = c.url;
+          c.close();
+          return {pose, calls, url, matrix: Array.from(m.poseMatrix(pose))};
         }""",
         list(frame),
     )
@@ -368,6 +371,7 @@ def test_the_module_reorders_quaternions_for_three_js_and_reads_binary_poses(
         "t": [1.5, -2.0, 0.25],
         "q": [0.5, 0.5, -0.5, 0.5],
     }
+    assert got["url"] == f"ws://127.0.0.1:{d.port}/ws"
     assert got["calls"]["position"] == [1.5, -2.0, 0.25]
     assert got["calls"]["quaternion"] == [0.5, -0.5, 0.5, 0.5]  # three.js: x, y, z, w
     from trackballd.geometry import rigtform_to_matrix

@@ -225,6 +225,11 @@ class Daemon:
             )
             log.info("OSC output to %s", o2.send_to)
 
+    def _osc_follow_target(self) -> None:
+        """opentrack's /bridge/quat follows the selected target (when it is on)."""
+        if self.osc is not None and self.config.outputs.osc.bridge_quat:
+            self.osc.bridge_target = self.pipeline.target
+
     def _web_state(self) -> None:
         """What the web page shows beside the poses: mode, target, the scene's defaults."""
         if self.web is None:
@@ -521,7 +526,7 @@ class Daemon:
             self._publish(p)
         self._web_state()
         if self.osc is not None:
-            self.osc.bridge_target = pipeline.target if self.osc.bridge_target is not None else None
+            self._osc_follow_target()
             self.osc.flush()
 
     # ----- reload and housekeeping ---------------------------------------------
@@ -577,6 +582,7 @@ class Daemon:
             except TrackballdError as e:
                 log.error("SIGHUP: %s: %s", dev_id, e)
         self._web_state()
+        self._osc_follow_target()
         log.info(
             "SIGHUP: reloaded (%d added, %d removed, %d changed, %d unchanged)",
             len(diff.added),

@@ -32,7 +32,13 @@ export function defaultUrl(loc = globalThis.location) {
  * update), targets (array of target numbers, default all), format ("json" | "binary").
  */
 export function connect(url, options = {}) {
-  return new TrackballdConnection(url || defaultUrl(), options);
+  // The page's address works too: http://host:8765/ -> ws://host:8765/ws
+  let u = url || defaultUrl();
+  if (/^https?:/.test(u)) {
+    const parsed = new URL(u);
+    u = `${parsed.protocol === "https:" ? "wss:" : "ws:"}//${parsed.host}/ws`;
+  }
+  return new TrackballdConnection(u, options);
 }
 
 class TrackballdConnection {
