@@ -382,6 +382,11 @@ BAD = [
         '{"type": "viewport", "width": 64, "height": 48, "fovy_deg": 60, "eye": {"t": [0]}}',
         "BAD_VALUE",
     ),
+    ('{"type": "viewport", "width": 64, "height": true, "fovy_deg": 60}', "BAD_VALUE"),
+    (
+        '{"type": "viewport", "width": 64, "height": 48, "fovy_deg": 1' + "0" * 400 + "}",
+        "BAD_VALUE",
+    ),
     ('{"type": "subscribe", "max_rate_hz": 1e6}', "BAD_VALUE"),
     ('{"type": "subscribe", "targets": [64]}', "BAD_VALUE"),
     ('{"type": "reset", "pad": "' + "x" * 2000 + '"}', "OVER_CAP"),

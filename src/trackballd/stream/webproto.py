@@ -198,6 +198,8 @@ def parse_client_message(data: str | bytes) -> WebEvent:
         return _control(kind, obj, rid)
     except _Bad as e:
         return _err(P.ErrorCode.BAD_VALUE, str(e), rid, kind)
+    except OverflowError:  # an integer literal too big for a float
+        return _err(P.ErrorCode.BAD_VALUE, "a number is out of range", rid, kind)
 
 
 class _Bad(Exception):
@@ -241,7 +243,7 @@ def _control(kind: str, obj: Mapping[str, Any], rid: int) -> WebEvent:
 
 def _viewport(obj: Mapping[str, Any], rid: int) -> P.SetViewport:
     width, height, fovy = obj.get("width"), obj.get("height"), obj.get("fovy_deg")
-    if not (isinstance(width, int) and isinstance(height, int)) or isinstance(width, bool):
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in (width, height)):
         raise _Bad(f"width and height must be integers (pixels), got {width!r}, {height!r}")
     if not _number(fovy):
         raise _Bad(f"fovy_deg must be a number of degrees, got {fovy!r}")
