@@ -257,7 +257,7 @@ def _viewport(obj: Mapping[str, Any], rid: int) -> P.SetViewport:
         if t is None or q is None:
             raise _Bad('eye must be {"t": [x, y, z], "q": [w, x, y, z]}')
         eye = RigTForm((t[0], t[1], t[2]), Quat(q[0], q[1], q[2], q[3]))
-    assert isinstance(fovy, (int, float))
+    assert isinstance(fovy, (int, float)) and isinstance(width, int) and isinstance(height, int)
     problem = P.viewport_problem(width, height, float(fovy), eye)
     if problem is not None:
         raise _Bad(problem)
