@@ -406,3 +406,17 @@ def test_with_a_token_the_page_needs_it_in_its_fragment(page: Any, web_daemon: A
     page.goto(f"{d.url}#token={token}")
     page.reload()
     page.wait_for_function("window.trackballdView.connected", timeout=10000)
+
+
+def test_the_page_keys_steer_the_daemon(page: Any, web_daemon: Any) -> None:
+    """m, o and r go to the daemon as control messages; the HUD shows the daemon's answer."""
+    d = web_daemon("sim://circle?rate=250")
+    open_page(page, d.url)
+    page.wait_for_function("document.getElementById('hud').textContent.includes('mode arcball')")
+    page.keyboard.press("m")
+    page.wait_for_function("document.getElementById('hud').textContent.includes('mode trackball')")
+    page.keyboard.press("o")  # one object: object 1 -> the eye
+    page.wait_for_function("document.getElementById('hud').textContent.includes('target eye')")
+    page.keyboard.press("r")
+    d.wait_log("control: reset")
+    assert d.proc.poll() is None
