@@ -14,11 +14,11 @@ from typing import Literal
 
 from ..geometry import RigTForm
 
-Mode = Literal["arcball", "trackball", "rolling"]
+Mode = Literal["arcball", "trackball", "rolling", "turntable"]
 SphereMapping = Literal["clamp", "hyperbolic"]
 ConstraintAxis = Literal["none", "camera_x", "camera_y", "camera_z", "body_x", "body_y", "body_z"]
 
-MODES: tuple[Mode, ...] = ("arcball", "trackball", "rolling")
+MODES: tuple[Mode, ...] = ("arcball", "trackball", "rolling", "turntable")
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +97,15 @@ class PipelineConfig:
     devices: Mapping[str, MappingConfig] = field(
         default_factory=lambda: MappingProxyType({})
     )  # per device_id overrides of `mapping`
+    # Navigation (docs/controller.md); the defaults keep the poses of older configs.
+    up_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)  # turntable: world's and objects' up
+    pitch_limits_deg: tuple[float, float] = (-89.0, 89.0)  # turntable: pitch stays within
+    inertia: bool = False  # a released rotation drag keeps turning, damped
+    damping_s: float = 0.5  # inertia: time constant of the exponential decay
+    pivot: tuple[float, float, float] | None = None  # world point rotations turn about
+    zoom_to_cursor: bool = False  # wheel and zoom drags move along the ray through the pointer
+    snap_duration_s: float = 0.0  # snap views: 0 jumps, else an RBT interpolation this long
+    history: int = 32  # undo: completed drags remembered per target
 
     def mapping_for(self, device_id: str) -> MappingConfig:
         return self.devices.get(device_id, self.mapping)

@@ -32,6 +32,16 @@ from typing import Literal
 
 from ..geometry import Quat, RigTForm, Vec3, linfact, make_projection, transfact
 from .config import MODES, ConstraintAxis, Mode, SphereMapping, Viewport
+from .nav import (
+    TurntableFrame,
+    about_point,
+    clamp_pitch,
+    cursor_ray,
+    qconj,
+    rotate,
+    turntable_split,
+    up_basis,
+)
 from .pose import EYE_TARGET
 from .sphere import (
     _CONSTRAIN_EPS,
@@ -60,6 +70,12 @@ _BODY_AXES: dict[str, Vec3] = {
 def make_mixed_frame(o: RigTForm, e: RigTForm) -> RigTForm:
     """The auxiliary frame a = w O_T E_R: O's origin with E's axes (transfact(o) * linfact(e))."""
     return transfact(o) * linfact(e)
+
+
+def make_pivot_frame(p: Sequence[float], e: RigTForm) -> RigTForm:
+    """The auxiliary frame moved to a pivot: a = T(p) linfact(E). With p = O's origin it is
+    make_mixed_frame(o, e); for the eye target, p = E's origin gives A = E."""
+    return RigTForm.from_translation(p) * linfact(e)
 
 
 def do_m_to_o_wrt_a(m: RigTForm, o: RigTForm, a: RigTForm) -> RigTForm:
@@ -96,6 +112,7 @@ class _Drag:
         "constraint",
         "cx",
         "cy",
+        "frame",
         "hyper",
         "inv_r",
         "k9",
@@ -103,10 +120,16 @@ class _Drag:
         "ly",
         "m9",
         "mode",
+        "psi",
+        "pu",
+        "pv",
         "r2",
         "radius",
+        "start",
         "t0",
         "target",
+        "theta",
+        "trk",
         "v1",
     )
 
@@ -131,6 +154,16 @@ class _Drag:
     acc: Quat
     lx: float
     ly: float
+    # turntable: the pose is frame.quat(psi, theta)
+    frame: TurntableFrame | None
+    psi: float
+    theta: float
+    # pivot (None: the target's own origin): t = pv + q pu, pu = b^-1 (t0 - pv)
+    pv: Vec3 | None
+    pu: Vec3
+    start: RigTForm  # the pose when the drag began (undo)
+    # inertia: (t_ns, pose, psi, theta) after each motion (None: not tracked)
+    trk: list[tuple[int, RigTForm, float, float]] | None
 
 
 class Manipulator:
@@ -181,6 +214,57 @@ class Manipulator:
         self._target = target
         self._viewport = Viewport()
         self.set_viewport(viewport if viewport is not None else Viewport())
+        self.configure_nav()
+
+    def configure_nav(
+        self,
+        up_axis: Sequence[float] = (0.0, 1.0, 0.0),
+        pitch_limits_deg: Sequence[float] = (-89.0, 89.0),
+        pivot: Sequence[float] | None = None,
+        zoom_to_cursor: bool = False,
+    ) -> None:
+        """Turntable's up axis and pitch limits, the pivot rotations turn about (None: each
+        target's own origin), zoom drags along the ray through the pointer. An active drag
+        is ended first."""
+        lo, hi = (float(v) for v in pitch_limits_deg)
+        if not (-90.0 <= lo <= hi <= 90.0):
+            raise ValueError(
+                f"pitch limits must satisfy -90 <= low <= high <= 90 degrees, got {lo}, {hi}"
+            )
+        self.end_drag()
+        self._basis = up_basis(up_axis)
+        self._pitch = (math.radians(lo), math.radians(hi))
+        self.zoom_to_cursor = bool(zoom_to_cursor)
+        self.set_pivot(pivot)
+
+    def set_pivot(self, pivot: Sequence[float] | None) -> None:
+        """Rotations turn about this world point from the next drag on (None: the target's
+        origin). An active drag is ended first."""
+        if pivot is not None:
+            p = tuple(float(c) for c in pivot)
+            if len(p) != 3 or not all(math.isfinite(c) for c in p):
+                raise ValueError(f"a pivot is a finite point [x, y, z], got {pivot!r}")
+            pivot = (p[0], p[1], p[2])
+        self.end_drag()
+        self._pivot: Vec3 | None = pivot
+
+    @property
+    def pivot(self) -> Vec3 | None:
+        return self._pivot
+
+    @property
+    def up_basis(self) -> Quat:
+        return self._basis
+
+    @property
+    def pitch_limits(self) -> tuple[float, float]:
+        """(low, high) in radians."""
+        return self._pitch
+
+    def cursor_ray(self, x: float, y: float) -> Vec3:
+        """Eye-space direction (rx, ry, -1) of the ray through window pixel (x, y)."""
+        vp = self._viewport
+        return cursor_ray(x, y, self._proj, vp.width, vp.height)
 
     # ----- scene ---------------------------------------------------------
     @property
@@ -274,6 +358,10 @@ class Manipulator:
     # ----- screen --------------------------------------------------------
     def _center(self, target: int) -> tuple[float, float]:
         vp = self._viewport
+        pv = self._pivot
+        if pv is not None:  # rotations turn about the pivot: the ball sits there
+            p = self._eye.inv().apply_point(pv)
+            return screen_space_coord(p, self._proj, vp.z_near, vp.fovy_deg, vp.width, vp.height)
         if target == EYE_TARGET:
             # ego motion turns the eye about its own origin: the view's centre
             return ((vp.width - 1) / 2.0, (vp.height - 1) / 2.0)
@@ -381,6 +469,9 @@ class Manipulator:
         d.inv_r = 1.0 / r
         d.cx = cx
         d.cy = cy
+        d.trk = None
+        d.frame = None
+        d.psi = d.theta = 0.0
         self._anchor(d, ox, oy)
         self._drag = d
         return d
@@ -398,12 +489,36 @@ class Manipulator:
         d.ay = d.ly = oy
         d.acc = _IDQ
         d.b = r
+        d.pv = None
         if d.action == "rotate":
             d.m9 = _matrix(r, -1.0) if inverse else _matrix(eye_r)
-            d.v1 = self._sphere_vec(d, ox, oy) if d.mode != "rolling" else None
+            mode = d.mode
+            d.v1 = self._sphere_vec(d, ox, oy) if mode not in ("rolling", "turntable") else None
+            if mode == "turntable":
+                old = d.psi if d.frame is not None else None
+                d.frame, d.psi, d.theta = turntable_split(r, eye_r, self._basis, inverse)
+                if old is not None:  # a re-anchor mid-drag: keep psi continuous (inertia)
+                    d.psi += 2.0 * math.pi * round((old - d.psi) / (2.0 * math.pi))
+            pv = self._pivot
+            if pv is not None and pv != d.t0:
+                t0 = d.t0
+                d.pv = pv
+                d.pu = rotate(qconj(r), (t0[0] - pv[0], t0[1] - pv[1], t0[2] - pv[2]))
         else:
             s = self.eye_scale(d.target)
-            d.k9 = _matrix(eye_r, -s if inverse else s)
+            k = _matrix(eye_r, -s if inverse else s)
+            if d.action == "zoom" and self.zoom_to_cursor:
+                # along the ray through the pointer, R (-rx, -ry, 1), not the view axis R z
+                rx, ry, _ = self.cursor_ray(d.cx + ox, d.cy + oy)
+                k = (
+                    *k[0:2],
+                    k[2] - rx * k[0] - ry * k[1],
+                    *k[3:5],
+                    k[5] - rx * k[3] - ry * k[4],
+                    *k[6:8],
+                    k[8] - rx * k[6] - ry * k[7],
+                )
+            d.k9 = k
             d.v1 = None
 
     def _sphere_vec(self, d: _Drag, ox: float, oy: float) -> Vec3 | None:
@@ -430,6 +545,8 @@ class Manipulator:
         lx, ly = d.lx, d.ly
         d.lx, d.ly = ox, oy
         if d.action == "rotate":
+            if d.mode == "turntable":
+                return self._turn(d, ox - lx, oy - ly)
             if d.mode == "rolling":
                 mx, my = ox - lx, oy - ly
                 dist = math.sqrt(mx * mx + my * my)
@@ -467,26 +584,67 @@ class Manipulator:
         wy = m[3] * mx + m[4] * my + m[5] * mz
         wz = m[6] * mx + m[7] * my + m[8] * mz
         bw, bx, by, bz = d.b
-        rbt = _new(
-            RigTForm,
+        q = _new(
+            Quat,
             (
-                d.t0,
-                _new(
-                    Quat,
-                    (
-                        mw * bw - wx * bx - wy * by - wz * bz,
-                        mw * bx + bw * wx + wy * bz - wz * by,
-                        mw * by + bw * wy + wz * bx - wx * bz,
-                        mw * bz + bw * wz + wx * by - wy * bx,
-                    ),
-                ),
+                mw * bw - wx * bx - wy * by - wz * bz,
+                mw * bx + bw * wx + wy * bz - wz * by,
+                mw * by + bw * wy + wz * bx - wx * bz,
+                mw * bz + bw * wz + wx * by - wy * bx,
             ),
         )
+        pv = d.pv
+        rbt = _new(RigTForm, (d.t0 if pv is None else about_point(pv, d.pu, q), q))
         if d.target == EYE_TARGET:
             self._eye = rbt
         else:
             self._objects[d.target - 1] = rbt
         return rbt
+
+    def _turn(self, d: _Drag, px: float, py: float) -> RigTForm:
+        """Turntable: (px, py) more pixels of pointer motion; one radius of the sphere turns
+        by one radian. The eye yaws about the world's up and pitches about its own x (the
+        view turns towards the pointer, as the eye's other modes); an object yaws about its
+        own up and pitches about the view's x (its front follows the pointer)."""
+        k = d.inv_r
+        lo, hi = self._pitch
+        if d.target == EYE_TARGET:
+            d.psi = psi = d.psi - px * k
+            d.theta = theta = clamp_pitch(d.theta, py * k, lo, hi)
+        else:
+            d.psi = psi = d.psi + px * k
+            d.theta = theta = clamp_pitch(d.theta, -py * k, lo, hi)
+        frame = d.frame
+        assert frame is not None
+        q = frame.quat(psi, theta)
+        pv = d.pv
+        rbt = _new(RigTForm, (d.t0 if pv is None else about_point(pv, d.pu, q), q))
+        self._set_pose(d.target, rbt)
+        return rbt
+
+    def turn_now(self, yaw: float, pitch: float) -> RigTForm:
+        """Turntable motion of the target now (6-DOF): `yaw` rad about the up axis, `pitch`
+        rad about the view's x, given as an object's motion (the eye takes the inverse)."""
+        d = self._drag
+        t = self._target if d is None else d.target
+        pose = self.pose(t)
+        r = pose.r.normalized()
+        eye = t == EYE_TARGET
+        frame, psi, theta = turntable_split(r, self._eye.r, self._basis, eye)
+        lo, hi = self._pitch
+        if eye:
+            yaw, pitch = -yaw, -pitch
+        q = frame.quat(psi + yaw, clamp_pitch(theta, pitch, lo, hi))
+        pv = self._pivot
+        tr = pose.t
+        if pv is not None and pv != tr:
+            u = rotate(qconj(r), (tr[0] - pv[0], tr[1] - pv[1], tr[2] - pv[2]))
+            tr = about_point(pv, u, q)
+        new = _new(RigTForm, (tr, q))
+        self._set_pose(t, new)
+        if d is not None:
+            self._rebase(d, d.lx, d.ly)
+        return new
 
     def _roll(self, d: _Drag, ux: float, uy: float, angle: float) -> RigTForm:
         """Roll by `angle` rad towards screen direction (ux, uy) (unit): axis z x u, accumulated."""
@@ -542,7 +700,11 @@ class Manipulator:
         """
         d = self._drag
         t = self._target if d is None else d.target
-        if t == EYE_TARGET:
+        pv = self._pivot
+        if pv is not None:
+            mm = m.inv() if t == EYE_TARGET else m
+            new = do_m_to_o_wrt_a(mm, self.pose(t), make_pivot_frame(pv, self._eye))
+        elif t == EYE_TARGET:
             new = do_m_to_o_wrt_a(m.inv(), self._eye, self._eye)
         else:
             o = self._objects[t - 1]
@@ -552,12 +714,18 @@ class Manipulator:
             self._rebase(d, d.lx, d.ly)
         return new
 
-    def zoom_by(self, units: float) -> RigTForm:
-        """Move the target `units` eye units towards the viewer (the eye: forwards)."""
+    def zoom_by(self, units: float, cursor: tuple[float, float] | None = None) -> RigTForm:
+        """Move the target `units` eye units towards the viewer (the eye: forwards), along
+        the view axis, or with `cursor` (window pixels) along the ray through it, by
+        `units` in depth: a world point under the cursor stays under it."""
         d = self._drag
         t = self._target if d is None else d.target
         eye_r = self._eye.r
-        zx, zy, zz = eye_r.apply((0.0, 0.0, units))
+        if cursor is None:
+            zx, zy, zz = eye_r.apply((0.0, 0.0, units))
+        else:
+            rx, ry, _ = self.cursor_ray(cursor[0], cursor[1])
+            zx, zy, zz = eye_r.apply((-rx * units, -ry * units, units))
         if t == EYE_TARGET:
             zx, zy, zz = -zx, -zy, -zz
         pose = self.pose(t)

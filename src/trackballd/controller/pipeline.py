@@ -33,6 +33,7 @@ from ..devices.readings import (
     Reading,
     RelativeMotion,
     Status,
+    Tick,
 )
 from ..errors import ConfigError
 from ..geometry import Quat, RigTForm
@@ -46,7 +47,9 @@ from .config import (
     PipelineConfig,
     Viewport,
 )
+from .inertia import WINDOW_NS, SnapAnimation, Spin, release_spin
 from .manipulator import Action, Manipulator, _Drag, _matrix
+from .nav import VIEW_NAMES, about_point, nearest_axis_aligned, qconj, qmul, rotate, view_pose
 from .pose import EYE_TARGET, Pose
 from .sixdof import shape_axes
 from .sphere import sphere_point
@@ -62,6 +65,7 @@ _set_target = Pose.__dict__["target"].__set__
 _set_rbt = Pose.__dict__["rbt"].__set__
 _RM = RelativeMotion
 _MM_PER_INCH = 25.4
+_TOGGLE_CYCLE: tuple[Mode, ...] = ("arcball", "trackball", "rolling")
 
 
 def _pose(seq: int, t_ns: int, device_id: str, target: int, rbt: RigTForm) -> Pose:
@@ -122,6 +126,7 @@ class _Dev:
         "buttons",
         "device_id",
         "drag",
+        "hold",
         "kind",
         "last_t",
         "last_xy",
@@ -137,6 +142,7 @@ class _Dev:
         "swap",
         "sx",
         "sy",
+        "tick_t",
         "ux",
         "uy",
         "wheel_step",
@@ -150,6 +156,9 @@ class _Dev:
         self.step: Callable[[_Dev, _Drag, int, int], RigTForm | None] | None = None
         self.last_t: int | None = None
         self.last_xy: tuple[float, float] | None = None
+        # a 6-DOF puck's last non-zero shaped reading: ticks integrate it while it is held
+        self.hold: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+        self.tick_t = False  # last_t came from a tick, not from this device
         self.clear_cursor()
         self.configure(mapping)
 
@@ -199,6 +208,15 @@ class Pipeline:
         self._devs: dict[str, _Dev] = {}
         self._seq = 0
         self._last_t = 0
+        self._spin: Spin | None = None
+        self._anim: SnapAnimation | None = None
+        # undo/redo: per target, the poses before (after) each completed drag
+        self._undo: dict[int, list[RigTForm]] = {}
+        self._redo: dict[int, list[RigTForm]] = {}
+        self._configure_nav(cfg)
+
+    def _configure_nav(self, cfg: PipelineConfig) -> None:
+        self._m.configure_nav(cfg.up_axis, cfg.pitch_limits_deg, cfg.pivot, cfg.zoom_to_cursor)
 
     @staticmethod
     def _check_config(cfg: PipelineConfig) -> None:
@@ -222,6 +240,26 @@ class Pipeline:
             raise ConfigError(
                 f"viewport: need 0 < fovy_deg < 180 and 0 < z_near < z_far, got {vp!r}"
             )
+        up = cfg.up_axis
+        if len(up) != 3 or not all(math.isfinite(c) for c in up) or not any(up):
+            raise ConfigError(f"up_axis: must be a non-zero finite 3-vector, got {up!r}")
+        lim = cfg.pitch_limits_deg
+        if len(lim) != 2 or not (-90.0 <= lim[0] <= lim[1] <= 90.0):
+            raise ConfigError(
+                f"pitch_limits_deg: need -90 <= low <= high <= 90 (degrees), got {lim!r}"
+            )
+        if not (cfg.damping_s > 0.0) or not math.isfinite(cfg.damping_s):
+            raise ConfigError(f"damping_s: must be a positive number, got {cfg.damping_s!r}")
+        if not (cfg.snap_duration_s >= 0.0) or not math.isfinite(cfg.snap_duration_s):
+            raise ConfigError(
+                f"snap_duration_s: must be 0 or more seconds, got {cfg.snap_duration_s!r}"
+            )
+        if cfg.pivot is not None and (
+            len(cfg.pivot) != 3 or not all(math.isfinite(c) for c in cfg.pivot)
+        ):
+            raise ConfigError(f"pivot: must be a finite point [x, y, z], got {cfg.pivot!r}")
+        if isinstance(cfg.history, bool) or not isinstance(cfg.history, int) or cfg.history < 0:
+            raise ConfigError(f"history: must be an integer >= 0, got {cfg.history!r}")
         _check_mapping(cfg.mapping, "mapping")
         for dev_id, m in cfg.devices.items():
             _check_mapping(m, f"devices[{dev_id!r}]")
@@ -254,6 +292,23 @@ class Pipeline:
         """The arcball circle (cx, cy, r) in window pixels (y up), for the viewer."""
         return self._m.sphere()
 
+    @property
+    def animating(self) -> bool:
+        """Whether something moves with no input (a spin, a snap animation, a 6-DOF puck held
+        deflected): while it does, the daemon feeds `Tick`s at its output rate."""
+        if self._spin is not None or self._anim is not None:
+            return True
+        return any(dev.hold is not None for dev in self._devs.values())
+
+    @property
+    def spin(self) -> Spin | None:
+        """The inertial spin going on, if any (its target, angular speed and total angle)."""
+        return self._spin
+
+    @property
+    def pivot(self) -> tuple[float, float, float] | None:
+        return self._m.pivot
+
     # ----- control -------------------------------------------------------
     def _emit(self, targets: list[int], t_ns: int, device_id: str) -> list[Pose]:
         out = []
@@ -270,6 +325,23 @@ class Pipeline:
         self._m.end_drag()
         for dev in self._devs.values():
             dev.drag = None
+        self._spin = None
+        self._anim = None
+
+    def stop_spin(self) -> None:
+        """Stop an inertial spin or a snap animation where the last tick left it."""
+        self._spin = None
+        self._anim = None
+
+    def set_pivot(self, pivot: tuple[float, float, float] | None) -> None:
+        """Rotations turn about this world point (None: each target's own origin)."""
+        self._drop_drags()
+        try:
+            self._m.set_pivot(pivot)
+        except ValueError:
+            raise
+        p = self._m.pivot
+        self._config = replace(self._config, pivot=p)
 
     def reset(self) -> list[Pose]:
         """Every target back to its home pose (config.eye / config.objects); the target and
@@ -287,6 +359,10 @@ class Pipeline:
             dev.clear_cursor()
         self._m.reset(eye=cfg.eye, objects=cfg.objects)
         self._m.select_target(init.target)
+        self._m.set_pivot(init.pivot)
+        self._config = replace(self._config, pivot=init.pivot)
+        for dev in self._devs.values():
+            dev.hold = None
 
     def select_target(self, target: int) -> None:
         """Manipulate `target` from now on: EYE_TARGET (0) or an object 1..N."""
@@ -349,7 +425,9 @@ class Pipeline:
         return dev
 
     def _press_actions(self, dev: _Dev, presses: int, moved: list[int]) -> None:
-        """Press-edge actions: reset, next target, toggle mode."""
+        """Press-edge actions: reset, next target, toggle mode. Any press stops a spin."""
+        self._spin = None
+        self._anim = None
         bm = dev.mapping.buttons
         if presses & bm.reset:
             self._reset_scene()
@@ -361,8 +439,12 @@ class Pipeline:
             t = self._m.target
             self.select_target(1 if t == EYE_TARGET else (t + 1 if t < n else EYE_TARGET))
         if presses & bm.toggle_mode:
+            # the seed's balls in turn; turntable (a different kind of control) is left
+            # by the toggle but not entered: set it in the profile or with a "mode" message
             mode = dev.mapping.mode
-            self.set_mode(MODES[(MODES.index(mode) + 1) % len(MODES)], dev.device_id)
+            cycle = _TOGGLE_CYCLE
+            nxt = cycle[(cycle.index(mode) + 1) % len(cycle)] if mode in cycle else cycle[0]
+            self.set_mode(nxt, dev.device_id)
 
     def _constraint(
         self, dev: _Dev, held: int
@@ -387,6 +469,7 @@ class Pipeline:
         if action is None:
             if d is not None:
                 if d is man._drag:
+                    self._released(d)
                     man.end_drag()
                 dev.drag = None
             return None
@@ -403,17 +486,47 @@ class Pipeline:
         man.end_drag()
         cx, cy = man._center(man.target)
         d = man._begin(action, m.mode, constraint, cx, cy, 0.0, 0.0)
+        self._began(d)
         dev.clear_cursor()
         dev.drag = d
         dev.step = self._choose_step(d)
         return d
 
+    def _began(self, d: _Drag) -> None:
+        """A drag started: spins stop; its start pose is kept for undo; with inertia its
+        rotations are sampled for the release velocity."""
+        self._spin = None
+        self._anim = None
+        pose = self._m.pose(d.target)
+        d.start = pose
+        if self._config.inertia and d.action == "rotate":
+            d.trk = [(self._last_t, pose, d.psi, d.theta)]
+
+    def _released(self, d: _Drag) -> None:
+        """The drag's button went up: remember it for undo and maybe spin on."""
+        man = self._m
+        pose = man.pose(d.target)
+        if pose != d.start and self._config.history:
+            stack = self._undo.setdefault(d.target, [])
+            stack.append(d.start)
+            del stack[: -self._config.history]
+            self._redo.pop(d.target, None)
+        trk = d.trk
+        if trk is None:
+            return
+        lo, hi = man.pitch_limits
+        self._spin = release_spin(
+            trk, self._last_t, d.target, self._config.damping_s, d.pv, d.frame, (lo, hi)
+        )
+
     def _choose_step(self, d: _Drag) -> Callable[[_Dev, _Drag, int, int], RigTForm | None]:
         if d.action != "rotate":
             return self._step_translate
+        if d.mode == "turntable":
+            return self._step_turn
         if d.mode == "rolling":
             return self._step_roll
-        if d.axis is None:
+        if d.axis is None and d.pv is None:
             return self._step_free
         return self._step_constrained
 
@@ -457,6 +570,11 @@ class Pipeline:
                     rbt = dev.step(dev, d, dx, dy)  # type: ignore[misc]
                     if rbt is None:
                         return []
+                    trk = d.trk
+                    if trk is not None:
+                        trk.append((t_ns, rbt, d.psi, d.theta))
+                        if len(trk) > 1024:
+                            _prune(trk, t_ns)
                     self._seq = seq = self._seq + 1
                     p = _onew(Pose)
                     _set_seq(p, seq)
@@ -475,12 +593,14 @@ class Pipeline:
             return self._multiaxis(reading)
         if isinstance(reading, DeviceStatus):
             return self._status(reading)
+        if isinstance(reading, Tick):
+            return self._tick(reading)
         if isinstance(reading, RelativeMotion):
             self._check_kind(reading)
             return self._relative(reading)
         raise TypeError(
             f"feed() takes a Reading (RelativeMotion, AbsolutePosition, MultiAxis, "
-            f"DeviceStatus), got {type(reading).__name__}"
+            f"DeviceStatus, Tick), got {type(reading).__name__}"
         )
 
     def _relative(self, rd: RelativeMotion) -> list[Pose]:
@@ -495,19 +615,21 @@ class Pipeline:
                 self._press_actions(dev, presses, moved)
         d = self._ensure_drag(dev, b | prev)
         if rd.wheel:
-            self._m.zoom_by(rd.wheel * dev.wheel_step)
+            cursor = None
+            if d is not None and self._config.zoom_to_cursor:
+                cursor = (d.cx + dev.ox, d.cy + dev.oy)  # the virtual cursor
+            self._m.zoom_by(rd.wheel * dev.wheel_step, cursor)
             t = self._m.target if d is None else d.target
             if t not in moved:
                 moved.append(t)
         step = dev.step
-        if (
-            d is not None
-            and step is not None
-            and (rd.dx or rd.dy)
-            and step(dev, d, rd.dx, rd.dy) is not None
-            and d.target not in moved
-        ):
-            moved.append(d.target)
+        if d is not None and step is not None and (rd.dx or rd.dy):
+            rbt = step(dev, d, rd.dx, rd.dy)
+            if rbt is not None:
+                if d.trk is not None:
+                    d.trk.append((rd.t_ns, rbt, d.psi, d.theta))
+                if d.target not in moved:
+                    moved.append(d.target)
         if b != prev:
             dev.buttons = b
             self._ensure_drag(dev, b)
@@ -602,6 +724,12 @@ class Pipeline:
     def _step_constrained(self, dev: _Dev, d: _Drag, dx: int, dy: int) -> RigTForm:
         ox, oy = self._cursor(dev, d, dx, dy)
         return self._m._move_offset(d, ox, oy)
+
+    def _step_turn(self, dev: _Dev, d: _Drag, dx: int, dy: int) -> RigTForm:
+        # turntable has no rim: the counts are motion, not a position on the sphere
+        if dev.swap:
+            dx, dy = dy, dx
+        return self._m._turn(d, dev.sx * dx, dev.sy * dy)
 
     def _step_translate(self, dev: _Dev, d: _Drag, dx: int, dy: int) -> RigTForm:
         if dev.swap:
@@ -711,6 +839,8 @@ class Pipeline:
         d.b = r
         if d.target == EYE_TARGET:
             d.m9 = _matrix(r, -1.0)
+        if d.pv is not None:  # turning about a pivot moves the origin too
+            d.t0 = about_point(d.pv, d.pu, r)
         self._m._set_pose(d.target, _new(RigTForm, (d.t0, r)))
 
     def _absolute(self, rd: AbsolutePosition) -> list[Pose]:
@@ -750,9 +880,12 @@ class Pipeline:
                 man.end_drag()
                 cx, cy = man._center(man.target)
                 d = man._begin(action, m.mode, constraint, cx, cy, x - cx, y - cy)
+                self._began(d)
                 dev.drag = d
             elif dev.last_xy != (x, y):
-                man._move_offset(d, x - d.cx, y - d.cy)
+                rbt = man._move_offset(d, x - d.cx, y - d.cy)
+                if d.trk is not None:
+                    d.trk.append((rd.t_ns, rbt, d.psi, d.theta))
                 if d.target not in moved:
                     moved.append(d.target)
         dev.last_xy = (x, y)
@@ -760,6 +893,7 @@ class Pipeline:
             dev.buttons = b
             if drag_action(m.buttons, b, False) is None and dev.drag is not None:
                 if dev.drag is man._drag:
+                    self._released(dev.drag)
                     man.end_drag()
                 dev.drag = None
         return self._emit(moved, rd.t_ns, rd.device_id)
@@ -781,22 +915,85 @@ class Pipeline:
         prev_t = dev.last_t
         dev.last_t = rd.t_ns
         if prev_t is None or rd.t_ns < prev_t:
-            dt = max_dt
+            # a reading stamped before a tick that already integrated up to prev_t: that
+            # time is done, not a clock going backwards
+            dt = 0.0 if dev.tick_t and prev_t is not None else max_dt
         else:
             dt = min((rd.t_ns - prev_t) * 1e-9, max_dt)
-        (tx, ty, tz), (wx, wy, wz) = shape_axes((rd.tx, rd.ty, rd.tz, rd.rx, rd.ry, rd.rz), m)
-        if dt > 0.0 and (tx or ty or tz or wx or wy or wz):
-            ts = m.translation_speed * dt
-            rs = m.rotation_speed * dt
+        dev.tick_t = False
+        tr, rot = shape_axes((rd.tx, rd.ty, rd.tz, rd.rx, rd.ry, rd.rz), m)
+        held = any(tr) or any(rot)
+        # spacenavd-style devices report only changes: a held puck keeps moving on ticks
+        dev.hold = (tr, rot) if held else None
+        if held:
+            self._move6(dev, dt, tr, rot, moved)
+        return self._emit(moved, rd.t_ns, rd.device_id)
+
+    def _move6(
+        self,
+        dev: _Dev,
+        dt: float,
+        tr: tuple[float, float, float],
+        rot: tuple[float, float, float],
+        moved: list[int],
+    ) -> None:
+        """Integrate 6-DOF rates (fractions of full deflection) over dt seconds."""
+        if not dt > 0.0:
+            return
+        m = dev.mapping
+        tx, ty, tz = tr
+        wx, wy, wz = rot
+        ts = m.translation_speed * dt
+        rs = m.rotation_speed * dt
+        man = self._m
+        self._spin = None
+        self._anim = None
+        if man._drag is not None:  # one motion at a time: commit another device's drag
+            self._drop_drags()
+        if m.mode == "turntable":  # yaw and pitch rates; never roll
+            if tx or ty or tz:
+                man.apply(RigTForm((tx * ts, ty * ts, tz * ts), Quat.identity()))
+            if wx or wy:
+                man.turn_now(wy * rs, wx * rs)
+        else:
             angle = rs * math.sqrt(wx * wx + wy * wy + wz * wz)
             q = Quat.from_axis_angle((wx, wy, wz), angle) if angle else Quat.identity()
-            man = self._m
-            if man._drag is not None:  # one motion at a time: commit another device's drag
-                self._drop_drags()
             man.apply(RigTForm((tx * ts, ty * ts, tz * ts), q))
-            if man.target not in moved:
-                moved.append(man.target)
-        return self._emit(moved, rd.t_ns, rd.device_id)
+        if man.target not in moved:
+            moved.append(man.target)
+
+    def _tick(self, rd: Tick) -> list[Pose]:
+        """Time passes: spins and snap animations to their pose at t, held pucks integrate."""
+        t = rd.t_ns
+        self._last_t = t
+        moved: list[int] = []
+        man = self._m
+        sp = self._spin
+        if sp is not None:
+            pose, done = sp.at(t)
+            man._set_pose(sp.target, pose)
+            moved.append(sp.target)
+            if done:
+                self._spin = None
+        an = self._anim
+        if an is not None:
+            pose, done = an.at(t)
+            man._set_pose(an.target, pose)
+            if an.target not in moved:
+                moved.append(an.target)
+            if done:
+                self._anim = None
+        for dev in self._devs.values():
+            hold = dev.hold
+            if hold is None:
+                continue
+            prev = dev.last_t
+            if prev is None or t <= prev:
+                continue
+            dev.last_t = t
+            dev.tick_t = True
+            self._move6(dev, min((t - prev) * 1e-9, dev.mapping.max_dt_s), *hold, moved)
+        return self._emit(moved, t, rd.device_id)
 
     def _status(self, rd: DeviceStatus) -> list[Pose]:
         self._last_t = rd.t_ns
@@ -809,6 +1006,7 @@ class Pipeline:
             dev.buttons = 0
             dev.last_t = None
             dev.last_xy = None
+            dev.hold = None
             dev.clear_cursor()
         return []
 
@@ -821,7 +1019,112 @@ class Pipeline:
         change or a wheel click, constrained drags, and motion outside drags go
         through `feed` one by one.
         """
+        cfg = self._config
+        if cfg.inertia or cfg.pivot is not None:
+            # the vector code knows neither the release velocity's samples nor the pivot
+            return _feed_each(self, batch)
         return run_batch(self, batch)
+
+    # ----- views and history -----------------------------------------------
+    def snap(self, view: str, t_ns: int | None = None) -> list[Pose]:
+        """Snap the target to a named view (front, back, left, right, top, bottom, iso) or
+        to the nearest axis-aligned one ("nearest"); over `snap_duration_s` (ticks
+        animate it from `t_ns`, default the last reading's time) or at once.
+
+        The eye looks at the pivot (the world origin without one) from the view's side,
+        at its present distance; "nearest" turns it about the pivot (its own origin
+        without one). An object shows that face to the viewer, turning about the pivot
+        (its own origin without one)."""
+        if view not in VIEW_NAMES:
+            raise ValueError(f"view must be one of {', '.join(VIEW_NAMES)}, got {view!r}")
+        t0 = self._last_t if t_ns is None else t_ns
+        self._last_t = max(self._last_t, t0)
+        self._drop_drags()
+        man = self._m
+        target = man.target
+        pose = man.pose(target)
+        end = self.snap_pose(view)
+        if end == pose:
+            return []
+        dur = self._config.snap_duration_s
+        if dur > 0.0:
+            self._anim = SnapAnimation(target, t0, pose, end, dur)
+            return []
+        self._push_undo(target, pose)
+        man._set_pose(target, end)
+        return self._emit([target], t0, "")
+
+    def snap_pose(self, view: str) -> RigTForm:
+        """Where `snap(view)` takes the current target."""
+        man = self._m
+        target = man.target
+        pose = man.pose(target)
+        pv = man.pivot
+        eye_r = man.eye.r
+        r = pose.r.normalized()
+        if view == "nearest":
+            if target == EYE_TARGET:
+                r2 = nearest_axis_aligned(r)
+            else:
+                r2 = qmul(eye_r, nearest_axis_aligned(qmul(qconj(eye_r), r)))
+        elif target == EYE_TARGET:
+            c = pv if pv is not None else (0.0, 0.0, 0.0)
+            t = pose.t
+            dist = math.dist(t, c)
+            return view_pose(view, man.up_basis, c, dist)
+        else:
+            eye_view = view_pose(view, man.up_basis, (0.0, 0.0, 0.0), 1.0).r
+            r2 = qmul(eye_r, qconj(eye_view))
+        t = pose.t
+        if pv is not None and pv != t:
+            u = rotate(qconj(r), (t[0] - pv[0], t[1] - pv[1], t[2] - pv[2]))
+            t = about_point(pv, u, r2)
+        return _new(RigTForm, (t, r2))
+
+    def _push_undo(self, target: int, pose: RigTForm) -> None:
+        if not self._config.history:
+            return
+        stack = self._undo.setdefault(target, [])
+        stack.append(pose)
+        del stack[: -self._config.history]
+        self._redo.pop(target, None)
+
+    def undo(self) -> list[Pose]:
+        """The current target back to its pose before its last completed drag (or snap)."""
+        return self._history(self._undo, self._redo)
+
+    def redo(self) -> list[Pose]:
+        """Take back the last undo."""
+        return self._history(self._redo, self._undo)
+
+    def _history(
+        self, source: dict[int, list[RigTForm]], sink: dict[int, list[RigTForm]]
+    ) -> list[Pose]:
+        target = self._m.target
+        stack = source.get(target)
+        if not stack:
+            return []
+        self._drop_drags()
+        sink.setdefault(target, []).append(self._m.pose(target))
+        self._m._set_pose(target, stack.pop())
+        return self._emit([target], self._last_t, "")
+
+
+def _prune(trk: list[tuple[int, RigTForm, float, float]], t_ns: int) -> None:
+    """Drop samples the release velocity can no longer use (keeps one before the window)."""
+    cut = t_ns - 2 * WINDOW_NS
+    i = 0
+    while i + 1 < len(trk) and trk[i + 1][0] <= cut:
+        i += 1
+    del trk[:i]
+
+
+def _feed_each(pl: Pipeline, batch: RelativeBatch) -> PoseBatch:
+    out: list[Pose] = []
+    feed = pl.feed
+    for i in range(len(batch)):
+        out += feed(batch.reading(i))
+    return PoseBatch.from_poses(out, batch.device_id)
 
 
 __all__ = ["Pipeline", "PoseBatch", "RelativeBatch", "drag_action"]

@@ -15,6 +15,7 @@ Every other line is one record, its kind in "k":
     {"k": "abs", "t", "s", "d", "x", "y", "x0", "x1", "y0", "y1", "p": pressure, "touch": bool, "b"}
     {"k": "6dof", "t", "s", "d", "v": [tx, ty, tz, rx, ry, rz], "b"}
     {"k": "status", "t", "s", "d", "status": "connected" | "stale" | "lost", "detail": str}
+    {"k": "tick", "t", "s"}   (the daemon's clock while something moves on its own)
     {"k": "ctl", "t", "op": "reset" | "target" | "mode" | "viewport" | "eye" | "config", ...}
     {"k": "pose", "t", "s", "d", "target": int, "p": [x, y, z], "q": [w, x, y, z]}
 
@@ -56,7 +57,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import LogFormatError, RecordingError
-from .readings import AbsolutePosition, DeviceStatus, MultiAxis, Reading, RelativeMotion, Status
+from .readings import (
+    AbsolutePosition,
+    DeviceStatus,
+    MultiAxis,
+    Reading,
+    RelativeMotion,
+    Status,
+    Tick,
+)
 
 FORMAT = "trackballd-log"
 VERSION = 1
@@ -181,7 +190,7 @@ Record = Reading | ControlRecord | PoseRecord
 Block = RelBlock | PoseBlock
 
 CONTROL_OPS = ("reset", "target", "mode", "viewport", "eye", "config")
-RECORD_KINDS = ("rel", "abs", "6dof", "status", "ctl", "pose", "rels", "poses")
+RECORD_KINDS = ("rel", "abs", "6dof", "status", "tick", "ctl", "pose", "rels", "poses")
 
 
 def header_line(meta: dict[str, Any] | None = None, created_ns: int | None = None) -> str:
@@ -251,6 +260,10 @@ def encode(rec: Record) -> str:
             "status": rec.status.value,
             "detail": rec.detail,
         }
+    elif isinstance(rec, Tick):
+        d = {"k": "tick", "t": rec.t_ns, "s": rec.seq}
+        if rec.device_id:
+            d["d"] = rec.device_id
     elif isinstance(rec, ControlRecord):
         clash = {"k", "t", "op"} & set(rec.args)
         if clash:
@@ -483,6 +496,8 @@ def decode_line(line: str) -> Record | Block:
             seq=_int(d, "s", 0),
             device_id=_str(d, "d", ""),
         )
+    if k == "tick":
+        return Tick(t_ns=_int(d, "t"), seq=_int(d, "s", 0), device_id=_str(d, "d", ""))
     if k == "ctl":
         op = _str(d, "op")
         if op not in CONTROL_OPS:

@@ -94,8 +94,22 @@ class DeviceStatus:
     kind = "status"
 
 
-Reading = RelativeMotion | AbsolutePosition | MultiAxis | DeviceStatus
-"""Anything a device source yields."""
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """The passing of time with no input: the daemon sends these at its output rate while
+    something moves on its own (an inertial spin, a snap animation, a 6-DOF puck held
+    deflected), so that the pipeline still takes time only from readings and a recording
+    replays bit for bit. `device_id` is empty (no device made it)."""
+
+    t_ns: int = field(default=0, kw_only=True)
+    seq: int = field(default=0, kw_only=True)
+    device_id: str = field(default="", kw_only=True)
+
+    kind = "tick"
+
+
+Reading = RelativeMotion | AbsolutePosition | MultiAxis | DeviceStatus | Tick
+"""Anything a device source yields (and the daemon's ticks)."""
 
 Motion = RelativeMotion | AbsolutePosition | MultiAxis
 """Readings that move the pointer."""

@@ -106,8 +106,13 @@ STATUS_CODES: Final[dict[str, int]] = {"connected": 0, "stale": 1, "lost": 2}
 STATUS_NAMES: Final[dict[int, str]] = {v: k for k, v in STATUS_CODES.items()}
 
 # Fixed on the wire whatever order controller.MODES uses.
-MODE_CODES: Final[dict[str, int]] = {"arcball": 0, "trackball": 1, "rolling": 2}
-MODE_NAMES: Final[dict[int, Mode]] = {0: "arcball", 1: "trackball", 2: "rolling"}
+MODE_CODES: Final[dict[str, int]] = {"arcball": 0, "trackball": 1, "rolling": 2, "turntable": 3}
+MODE_NAMES: Final[dict[int, Mode]] = {
+    0: "arcball",
+    1: "trackball",
+    2: "rolling",
+    3: "turntable",
+}
 assert set(MODE_CODES) == set(MODES), "wire mode table out of date with controller.MODES"
 
 # ----- payload layouts ------------------------------------------------------
