@@ -143,7 +143,7 @@ CASES = [
     (
         '[profiles."046d:c408"]\nmode = "spin"',
         'profiles."046d:c408".mode',
-        "'arcball', 'trackball' or 'rolling'",
+        "'arcball', 'trackball', 'rolling' or 'turntable'",
     ),
     ('[profiles.x]\nconstraint_axis = "w"', "profiles.x.constraint_axis", "'camera_x'", "'body_z'"),
     ('[scene]\nsphere_mapping = "cube"', "scene.sphere_mapping", "'clamp' or 'hyperbolic'"),

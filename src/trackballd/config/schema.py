@@ -326,6 +326,40 @@ class SceneSection(_Model):
     sphere_mapping: SphereMapping = "clamp"
 
 
+# ----- [controller] ----------------------------------------------------------------
+
+
+class ControllerSection(_Model):
+    """`[controller]`: navigation beyond the seed's balls (docs/controller.md). The
+    defaults change nothing: no inertia, no pivot, zoom along the view axis."""
+
+    up_axis: Vec3List = Field(default_factory=lambda: [0.0, 1.0, 0.0])  # turntable's up
+    pitch_limits_deg: Annotated[
+        list[Annotated[float, Field(ge=-90, le=90)]], Field(min_length=2, max_length=2)
+    ] = Field(default_factory=lambda: [-89.0, 89.0])
+    inertia: bool = False  # a released rotation drag keeps turning
+    damping: Annotated[float, Field(gt=0, le=60)] = 0.5  # inertia's time constant, seconds
+    pivot: Vec3List | None = None  # world point rotations turn about (unset: target origin)
+    zoom_to_cursor: bool = False  # wheel / zoom drag along the ray through the pointer
+    snap_duration_s: Annotated[float, Field(ge=0, le=10)] = 0.0  # 0: snap views jump
+    history: Annotated[int, Field(ge=0, le=10_000)] = 32  # undo: drags kept per target
+    tick_hz: Annotated[float, Field(ge=1, le=1000)] = 120.0  # daemon's rate while animating
+
+    @field_validator("up_axis")
+    @classmethod
+    def _nonzero_up(cls, v: list[float]) -> list[float]:
+        if math.hypot(*v) == 0.0:
+            raise ValueError("must be a non-zero vector [x, y, z]")
+        return v
+
+    @field_validator("pitch_limits_deg")
+    @classmethod
+    def _ordered(cls, v: list[float]) -> list[float]:
+        if v[0] > v[1]:
+            raise ValueError(f"give [low, high] with low <= high, got {v}")
+        return v
+
+
 # ----- [outputs.*] ----------------------------------------------------------------
 
 
@@ -423,6 +457,7 @@ class Config(_Model):
     devices: Annotated[list[DeviceEntry], Field(max_length=256)] = Field(default_factory=list)
     profiles: dict[ProfileKey, Profile] = Field(default_factory=dict)
     scene: SceneSection = Field(default_factory=SceneSection)
+    controller: ControllerSection = Field(default_factory=ControllerSection)
     outputs: OutputsSection = Field(default_factory=OutputsSection)
 
     _sources: tuple[Path, ...] = PrivateAttr(default=())
@@ -469,6 +504,10 @@ class Config(_Model):
                 per_device[device_id] = resolve_mapping(self.profiles, name)
         s = self.scene
         v = s.viewport
+        c = self.controller
+        up = c.up_axis
+        lim = c.pitch_limits_deg
+        pv = c.pivot
         return PipelineConfig(
             viewport=Viewport(v.width, v.height, v.fovy_deg, v.z_near, v.z_far),
             eye=s.eye.to_rigtform(),
@@ -478,6 +517,14 @@ class Config(_Model):
             sphere_mapping=s.sphere_mapping,
             mapping=resolve_mapping(self.profiles, None),
             devices=MappingProxyType(per_device),
+            up_axis=(up[0], up[1], up[2]),
+            pitch_limits_deg=(lim[0], lim[1]),
+            inertia=c.inertia,
+            damping_s=c.damping,
+            pivot=None if pv is None else (pv[0], pv[1], pv[2]),
+            zoom_to_cursor=c.zoom_to_cursor,
+            snap_duration_s=c.snap_duration_s,
+            history=c.history,
         )
 
 

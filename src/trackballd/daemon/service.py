@@ -28,7 +28,7 @@ from ..config import Config, DeviceEntry, diff_devices
 from ..controller import EYE_TARGET, Pipeline, Pose
 from ..devices.base import ReconnectingSource
 from ..devices.logfile import ControlRecord, LogWriter
-from ..devices.readings import DeviceStatus, Reading, Status
+from ..devices.readings import DeviceStatus, Reading, Status, Tick
 from ..devices.urls import open_url
 from ..errors import ConfigError, RecordingError, TrackballdError
 from ..record.configjson import pipeline_config_to_json
@@ -123,6 +123,10 @@ class Daemon:
         self._latest: dict[int, Pose] = {}
         self._superseded: dict[int, int] = {}
         self.skipped_readings = 0
+        # Ticks: the pipeline's clock while something moves on its own (spin, snap, held puck)
+        self._tick_handle: asyncio.TimerHandle | None = None
+        self._tick_seq = 0
+        self.ticks = 0
 
     # ----- lifecycle -----------------------------------------------------------
     async def run(self) -> int:
@@ -213,6 +217,9 @@ class Daemon:
         log.info("recording to %s", path)
 
     async def _shutdown(self) -> None:
+        if self._tick_handle is not None:
+            self._tick_handle.cancel()
+            self._tick_handle = None
         for r in list(self.runners.values()):
             r.source.stop()
         for r in list(self.runners.values()):
@@ -306,6 +313,26 @@ class Daemon:
             self.server.flush()
         if self.recorder is not None:
             self._flush_recording()
+        self._schedule_tick()
+
+    def _schedule_tick(self) -> None:
+        """Feed a Tick one output period from now while the pipeline animates (only then:
+        an idle daemon wakes for nothing). Ticks go through _process like readings, so they
+        are recorded and a replay reproduces a spin bit for bit."""
+        if self._tick_handle is not None or self._loop is None or not self.pipeline.animating:
+            return
+        period = 1.0 / self.config.controller.tick_hz
+        self._tick_handle = self._loop.call_later(period, self._on_tick)
+
+    def _on_tick(self) -> None:
+        self._tick_handle = None
+        if not self.pipeline.animating:
+            return
+        self._tick_seq += 1
+        self.ticks += 1
+        # queued behind what the devices delivered, so time never runs backwards in the log
+        self._queue.append([Tick(t_ns=time.monotonic_ns(), seq=self._tick_seq)])
+        self._drain()
 
     def _process(self, batch: list[Reading]) -> None:
         if not batch:
@@ -337,7 +364,7 @@ class Daemon:
                     runner.stats.readings -= 1  # a status is not a reading
                 if server is not None:
                     server.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
-            elif spnav is not None:
+            elif spnav is not None and not isinstance(r, Tick):
                 self._buttons_changed(r.device_id, r.buttons)
             try:
                 poses = feed(r)
@@ -450,6 +477,7 @@ class Daemon:
             self._record(ctl)
         for p in poses:
             self._publish(p)
+        self._schedule_tick()
 
     # ----- reload and housekeeping ---------------------------------------------
     def _on_sighup(self) -> None:
