@@ -207,3 +207,27 @@ def test_viewport_size_does_not_matter_for_the_invariants():
     for r in random_moves(pl, rnd, 3000):
         pl.feed(r)
     assert invariants(pl, 1, (0, 1, 0))[0] < 1e-12
+
+
+def test_a_pitch_outside_the_limits_moves_back_in_but_not_further_out():
+    from trackballd.controller.nav import clamp_pitch
+
+    pl = Pipeline(config(EYE_TARGET, limits=(-30.0, 30.0)))
+    pl.snap("top")  # straight down: a pitch of -90, outside the limits
+    t = drag(pl, [(0, 5)], 0)  # HID +y: the view turns further down: not allowed
+    assert math.isclose(invariants(pl, EYE_TARGET, (0, 1, 0))[1], -math.pi / 2, abs_tol=1e-7)
+    r = pl.manipulator.sphere_radius_px
+    drag(pl, [(0, -10)], t + 1)  # up, back towards the limits: moves at once
+    got = invariants(pl, EYE_TARGET, (0, 1, 0))[1]
+    assert math.isclose(got, -math.pi / 2 + 10 / r, abs_tol=1e-7)
+    # the inline clamp of the per-reading path is clamp_pitch's
+    lo, hi = -0.5, 0.5
+    for theta in (-1.0, -0.5, 0.0, 0.5, 1.0):
+        for delta in (-2.0, -0.3, 0.0, 0.3, 2.0):
+            pl2 = Pipeline(config(1, limits=(math.degrees(lo), math.degrees(hi))))
+            man = pl2.manipulator
+            man.begin_drag(0, 0, mode="turntable")
+            d = man._drag
+            d.theta = theta
+            man._turn(d, 0.0, -delta / d.inv_r)
+            assert d.theta == clamp_pitch(theta, delta, man.pitch_limits[0], man.pitch_limits[1])

@@ -608,18 +608,27 @@ class Manipulator:
         own up and pitches about the view's x (its front follows the pointer)."""
         k = d.inv_r
         lo, hi = self._pitch
-        if d.target == EYE_TARGET:
+        target = d.target
+        theta = d.theta
+        if target == EYE_TARGET:
             d.psi = psi = d.psi - px * k
-            d.theta = theta = clamp_pitch(d.theta, py * k, lo, hi)
+            th = theta + py * k
         else:
             d.psi = psi = d.psi + px * k
-            d.theta = theta = clamp_pitch(d.theta, -py * k, lo, hi)
-        frame = d.frame
-        assert frame is not None
-        q = frame.quat(psi, theta)
+            th = theta - py * k
+        # clamp_pitch, inline (per reading)
+        if th > hi:
+            th = hi if theta <= hi else min(th, theta)
+        elif th < lo:
+            th = lo if theta >= lo else max(th, theta)
+        d.theta = th
+        q = d.frame.quat(psi, th)  # type: ignore[union-attr]
         pv = d.pv
         rbt = _new(RigTForm, (d.t0 if pv is None else about_point(pv, d.pu, q), q))
-        self._set_pose(d.target, rbt)
+        if target:
+            self._objects[target - 1] = rbt
+        else:
+            self._eye = rbt
         return rbt
 
     def turn_now(self, yaw: float, pitch: float) -> RigTForm:

@@ -116,23 +116,45 @@ class TurntableFrame:
     """The constant parts of a turntable pose: r = left . K(psi, theta) . right, where
     K = Ry Rx for the eye and Rx Ry for an object (see the module docstring)."""
 
-    __slots__ = ("eye", "left", "right")
+    __slots__ = ("eye", "left", "lid", "rid", "right")
 
     def __init__(self, eye: bool, left: Quat, right: Quat) -> None:
         self.eye = eye
         self.left = left
         self.right = right
+        # the usual cases (a level eye, the default up axis) skip a product
+        self.lid = tuple(left) == (1.0, 0.0, 0.0, 0.0)
+        self.rid = tuple(right) == (1.0, 0.0, 0.0, 0.0)
 
     def quat(self, psi: float, theta: float) -> Quat:
+        # per reading: products written out, no intermediate tuples
         hp = 0.5 * psi
         ht = 0.5 * theta
-        cy, sy = math.cos(hp), math.sin(hp)
-        cx, sx = math.cos(ht), math.sin(ht)
+        cy = math.cos(hp)
+        sy = math.sin(hp)
+        cx = math.cos(ht)
+        sx = math.sin(ht)
         if self.eye:  # Ry(psi) Rx(theta)
-            k = (cy * cx, cy * sx, sy * cx, -sy * sx)
+            kw, kx, ky, kz = cy * cx, cy * sx, sy * cx, -sy * sx
         else:  # Rx(theta) Ry(psi)
-            k = (cx * cy, sx * cy, cx * sy, sx * sy)
-        return qmul(qmul(self.left, k), self.right)
+            kw, kx, ky, kz = cx * cy, sx * cy, cx * sy, sx * sy
+        if not self.lid:
+            aw, ax, ay, az = self.left
+            kw, kx, ky, kz = (
+                aw * kw - ax * kx - ay * ky - az * kz,
+                aw * kx + kw * ax + ay * kz - az * ky,
+                aw * ky + kw * ay + az * kx - ax * kz,
+                aw * kz + kw * az + ax * ky - ay * kx,
+            )
+        if not self.rid:
+            bw, bx, by, bz = self.right
+            kw, kx, ky, kz = (
+                kw * bw - kx * bx - ky * by - kz * bz,
+                kw * bx + bw * kx + ky * bz - kz * by,
+                kw * by + bw * ky + kz * bx - kx * bz,
+                kw * bz + bw * kz + kx * by - ky * bx,
+            )
+        return _new(Quat, (kw, kx, ky, kz))
 
 
 def turntable_split(

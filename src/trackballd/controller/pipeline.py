@@ -526,8 +526,8 @@ class Pipeline:
             return self._step_turn
         if d.mode == "rolling":
             return self._step_roll
-        if d.axis is None and d.pv is None:
-            return self._step_free
+        if d.axis is None:
+            return self._step_free if d.pv is None else self._step_free_pivot
         return self._step_constrained
 
     # ----- feed ----------------------------------------------------------
@@ -719,6 +719,15 @@ class Pipeline:
             self._m._objects[d.target - 1] = rbt
         else:
             self._m._eye = rbt
+        return rbt
+
+    def _step_free_pivot(self, dev: _Dev, d: _Drag, dx: int, dy: int) -> RigTForm:
+        # the free step turns about the target's origin; about a pivot the origin moves too
+        q = self._step_free(dev, d, dx, dy).r
+        pv = d.pv
+        assert pv is not None
+        rbt = _new(RigTForm, (about_point(pv, d.pu, q), q))
+        self._m._set_pose(d.target, rbt)
         return rbt
 
     def _step_constrained(self, dev: _Dev, d: _Drag, dx: int, dy: int) -> RigTForm:
