@@ -355,3 +355,40 @@ def test_history_is_bounded_and_can_be_off():
     off.feed(RelativeMotion(5, 0, buttons=1, t_ns=1, device_id=DEV))
     off.feed(RelativeMotion(buttons=0, t_ns=2, device_id=DEV))
     assert off.undo() == []
+
+
+def test_button_actions_snap_view_undo_redo():
+    bm = ButtonMap(rotate=1, snap=2, view_top=4, undo=8, redo=16, stop_spin=32)
+    pl = Pipeline(replace(scene(EYE_TARGET), mapping=MappingConfig(buttons=bm)))
+    home = pl.poses()[EYE_TARGET]
+    t = 0
+
+    def press(b):
+        nonlocal t
+        t += MS
+        out = pl.feed(RelativeMotion(buttons=b, t_ns=t, device_id=DEV))
+        t += MS
+        pl.feed(RelativeMotion(buttons=0, t_ns=t, device_id=DEV))
+        return out
+
+    want = pl.snap_pose("top")
+    assert [p.rbt for p in press(4)] == [want]
+    top = pl.poses()[EYE_TARGET]
+    assert np.allclose(top.r.apply((0.0, 0.0, -1.0)), (0.0, -1.0, 0.0), atol=1e-12)
+    press(8)
+    assert pl.poses()[EYE_TARGET] == home
+    press(16)
+    assert pl.poses()[EYE_TARGET] == top
+    press(2)  # already axis-aligned: nearest changes nothing
+    assert pl.poses()[EYE_TARGET] == top
+
+
+def test_navigate_is_the_one_entry_for_requests():
+    pl = Pipeline(scene(1))
+    assert pl.navigate("pivot", pivot=PIVOT) == [] and pl.pivot == PIVOT
+    assert pl.navigate("pivot") == [] and pl.pivot is None
+    (p,) = pl.navigate("snap", view="left", t_ns=5)
+    assert p.t_ns == 5 and p.rbt == pl.poses()[1]
+    assert [q.rbt for q in pl.navigate("undo")] == [scene(1).objects[0]]
+    with pytest.raises(ValueError, match="snap, pivot"):
+        pl.navigate("spin")

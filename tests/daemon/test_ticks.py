@@ -90,3 +90,49 @@ def test_ticks_only_while_spinning_recorded_and_replayed(tmp_path: Path) -> None
     assert (got["t"].view(np.int64) == want["t"].view(np.int64)).all()
     # the poses after the release came from ticks: the spin is in the recording
     assert (want["t_ns"] > ticks[0].t_ns - 1).sum() >= len(ticks)
+
+
+def test_navigate_control_animates_on_ticks_and_replays(tmp_path: Path) -> None:
+    from trackballd.stream import protocol as P
+
+    rec = tmp_path / "snap.jsonl"
+    cfg = config_from_toml(
+        f"""
+        [daemon]
+        record = "{rec}"
+        [controller]
+        snap_duration_s = 0.1
+        tick_hz = 200
+        pivot = [0.0, 0.5, 0.0]
+        [[devices]]
+        url = "sim://demo"
+        id = "m"
+        """
+    )
+
+    async def main() -> _Watched:
+        d = _Watched(cfg)
+        d.idle = asyncio.Event()
+        d._loop = asyncio.get_running_loop()
+        d._start_recording()
+        d._on_control(P.Navigate(1, "snap", view="iso"))
+        assert d.pipeline.animating
+        await asyncio.wait_for(d.idle.wait(), 20.0)
+        d._on_control(P.Navigate(2, "clear_pivot"))
+        d._on_control(P.Navigate(3, "undo"))
+        assert d.recorder is not None
+        d.recorder.close()
+        return d
+
+    d = asyncio.run(main())
+    assert d.ticks >= 10  # 0.1 s at 200 Hz (and no more than that: it stopped)
+    assert d.pipeline.pivot is None
+    recording = open_recording(rec)
+    sink = MemorySink()
+    Replayer(recording, pipeline_config_from_json(recording.meta["pipeline_config"])).run_offline(
+        sink
+    )
+    got, want = sink.columns.arrays(), recorded_poses(rec).arrays()
+    assert len(want["seq"]) >= 10 and len(got["seq"]) == len(want["seq"])
+    assert (got["q"].view(np.int64) == want["q"].view(np.int64)).all()
+    assert (got["t"].view(np.int64) == want["t"].view(np.int64)).all()

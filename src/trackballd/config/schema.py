@@ -194,6 +194,17 @@ class ButtonsSection(_Model):
     reset: ButtonList | None = None
     constrain: ButtonList | None = None
     toggle_mode: ButtonList | None = None
+    stop_spin: ButtonList | None = None
+    snap: ButtonList | None = None
+    undo: ButtonList | None = None
+    redo: ButtonList | None = None
+    view_front: ButtonList | None = None
+    view_back: ButtonList | None = None
+    view_left: ButtonList | None = None
+    view_right: ButtonList | None = None
+    view_top: ButtonList | None = None
+    view_bottom: ButtonList | None = None
+    view_iso: ButtonList | None = None
 
 
 AxisMap = Annotated[list[Annotated[int, Field(ge=0, le=5)]], Field(min_length=6, max_length=6)]

@@ -36,6 +36,34 @@ class ButtonMap:
     reset: int = 0
     constrain: int = 0  # held with rotate: rotation about `constraint_axis` only
     toggle_mode: int = 0
+    # navigation (press edge); any press also stops a spin
+    stop_spin: int = 0
+    snap: int = 0  # the nearest axis-aligned view
+    undo: int = 0
+    redo: int = 0
+    view_front: int = 0
+    view_back: int = 0
+    view_left: int = 0
+    view_right: int = 0
+    view_top: int = 0
+    view_bottom: int = 0
+    view_iso: int = 0
+
+    @property
+    def nav_mask(self) -> int:
+        """Every button with a navigation action (one test per press, not eleven)."""
+        return (
+            self.snap
+            | self.undo
+            | self.redo
+            | self.view_front
+            | self.view_back
+            | self.view_left
+            | self.view_right
+            | self.view_top
+            | self.view_bottom
+            | self.view_iso
+        )
 
 
 @dataclass(frozen=True, slots=True)

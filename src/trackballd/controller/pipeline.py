@@ -66,6 +66,8 @@ _set_rbt = Pose.__dict__["rbt"].__set__
 _RM = RelativeMotion
 _MM_PER_INCH = 25.4
 _TOGGLE_CYCLE: tuple[Mode, ...] = ("arcball", "trackball", "rolling")
+_VIEW_BUTTONS = ("front", "back", "left", "right", "top", "bottom", "iso")
+NAV_ACTIONS = ("snap", "pivot", "stop_spin", "undo", "redo")
 
 
 def _pose(seq: int, t_ns: int, device_id: str, target: int, rbt: RigTForm) -> Pose:
@@ -438,6 +440,8 @@ class Pipeline:
             n = len(self._config.objects)
             t = self._m.target
             self.select_target(1 if t == EYE_TARGET else (t + 1 if t < n else EYE_TARGET))
+        if presses & bm.nav_mask:
+            self._nav_presses(bm, presses, moved)
         if presses & bm.toggle_mode:
             # the seed's balls in turn; turntable (a different kind of control) is left
             # by the toggle but not entered: set it in the profile or with a "mode" message
@@ -445,6 +449,23 @@ class Pipeline:
             cycle = _TOGGLE_CYCLE
             nxt = cycle[(cycle.index(mode) + 1) % len(cycle)] if mode in cycle else cycle[0]
             self.set_mode(nxt, dev.device_id)
+
+    def _nav_presses(self, bm: ButtonMap, presses: int, moved: list[int]) -> None:
+        """Snap, view, undo and redo buttons (stop_spin needs nothing more: a press stops)."""
+        t = self._last_t
+        out: list[int] = []
+        if presses & bm.snap:
+            out += self._snap("nearest", t)
+        for name in _VIEW_BUTTONS:
+            if presses & getattr(bm, "view_" + name):
+                out += self._snap(name, t)
+        if presses & bm.undo:
+            out += self._history(self._undo, self._redo)
+        if presses & bm.redo:
+            out += self._history(self._redo, self._undo)
+        for target in out:
+            if target not in moved:
+                moved.append(target)
 
     def _constraint(
         self, dev: _Dev, held: int
@@ -1048,6 +1069,9 @@ class Pipeline:
             raise ValueError(f"view must be one of {', '.join(VIEW_NAMES)}, got {view!r}")
         t0 = self._last_t if t_ns is None else t_ns
         self._last_t = max(self._last_t, t0)
+        return self._emit(self._snap(view, t0), t0, "")
+
+    def _snap(self, view: str, t0: int) -> list[int]:
         self._drop_drags()
         man = self._m
         target = man.target
@@ -1055,13 +1079,13 @@ class Pipeline:
         end = self.snap_pose(view)
         if end == pose:
             return []
+        self._push_undo(target, pose)
         dur = self._config.snap_duration_s
         if dur > 0.0:
             self._anim = SnapAnimation(target, t0, pose, end, dur)
             return []
-        self._push_undo(target, pose)
         man._set_pose(target, end)
-        return self._emit([target], t0, "")
+        return [target]
 
     def snap_pose(self, view: str) -> RigTForm:
         """Where `snap(view)` takes the current target."""
@@ -1100,15 +1124,15 @@ class Pipeline:
 
     def undo(self) -> list[Pose]:
         """The current target back to its pose before its last completed drag (or snap)."""
-        return self._history(self._undo, self._redo)
+        return self._emit(self._history(self._undo, self._redo), self._last_t, "")
 
     def redo(self) -> list[Pose]:
         """Take back the last undo."""
-        return self._history(self._redo, self._undo)
+        return self._emit(self._history(self._redo, self._undo), self._last_t, "")
 
     def _history(
         self, source: dict[int, list[RigTForm]], sink: dict[int, list[RigTForm]]
-    ) -> list[Pose]:
+    ) -> list[int]:
         target = self._m.target
         stack = source.get(target)
         if not stack:
@@ -1116,7 +1140,34 @@ class Pipeline:
         self._drop_drags()
         sink.setdefault(target, []).append(self._m.pose(target))
         self._m._set_pose(target, stack.pop())
-        return self._emit([target], self._last_t, "")
+        return [target]
+
+    def navigate(
+        self,
+        action: str,
+        *,
+        view: str | None = None,
+        pivot: tuple[float, float, float] | None = None,
+        t_ns: int | None = None,
+    ) -> list[Pose]:
+        """One navigation request (the stream protocol's NAVIGATE and its log record):
+        "snap" (`view`), "pivot" (`pivot`, None clears it), "stop_spin", "undo", "redo".
+        `t_ns` starts a snap animation (the daemon's clock, recorded with the request)."""
+        if action == "snap":
+            if view is None:
+                raise ValueError("snap needs a view")
+            return self.snap(view, t_ns)
+        if action == "pivot":
+            self.set_pivot(pivot)
+            return []
+        if action == "stop_spin":
+            self.stop_spin()
+            return []
+        if action == "undo":
+            return self.undo()
+        if action == "redo":
+            return self.redo()
+        raise ValueError(f"action must be one of {', '.join(NAV_ACTIONS)}, got {action!r}")
 
 
 def _prune(trk: list[tuple[int, RigTForm, float, float]], t_ns: int) -> None:
@@ -1136,4 +1187,4 @@ def _feed_each(pl: Pipeline, batch: RelativeBatch) -> PoseBatch:
     return PoseBatch.from_poses(out, batch.device_id)
 
 
-__all__ = ["Pipeline", "PoseBatch", "RelativeBatch", "drag_action"]
+__all__ = ["NAV_ACTIONS", "Pipeline", "PoseBatch", "RelativeBatch", "drag_action"]

@@ -35,6 +35,7 @@ from ..record.configjson import pipeline_config_to_json
 from ..record.recorder import (
     config_control,
     mode_control,
+    nav_control,
     pose_record,
     reset_control,
     target_control,
@@ -470,7 +471,12 @@ class Daemon:
             if msg.eye is not None:
                 poses = pipeline.set_eye(msg.eye)
             ctl = viewport_control(now, vp, msg.eye)
-        else:  # the protocol layer only hands us the four kinds above
+        elif isinstance(msg, P.Navigate):
+            # "clear_pivot" on the wire is navigate("pivot", pivot=None) here
+            action = "pivot" if msg.action == "clear_pivot" else msg.action
+            poses = pipeline.navigate(action, view=msg.view, pivot=msg.pivot, t_ns=now)
+            ctl = nav_control(now, action, msg.view, msg.pivot)
+        else:  # the protocol layer only hands us the kinds above
             raise ValueError(f"unsupported control message {type(msg).__name__}")
         log.info("control: %s", ctl.op)
         if self.recorder is not None:

@@ -16,7 +16,8 @@ Every other line is one record, its kind in "k":
     {"k": "6dof", "t", "s", "d", "v": [tx, ty, tz, rx, ry, rz], "b"}
     {"k": "status", "t", "s", "d", "status": "connected" | "stale" | "lost", "detail": str}
     {"k": "tick", "t", "s"}   (the daemon's clock while something moves on its own)
-    {"k": "ctl", "t", "op": "reset" | "target" | "mode" | "viewport" | "eye" | "config", ...}
+    {"k": "ctl", "t", "op": "reset" | "target" | "mode" | "viewport" | "eye" | "config"
+                        | "nav", ...}
     {"k": "pose", "t", "s", "d", "target": int, "p": [x, y, z], "q": [w, x, y, z]}
 
 or a block of many records of one device (the compact form `LogWriter` writes
@@ -89,6 +90,8 @@ class ControlRecord:
         eye       {"eye_t": [3], "eye_q": [4]}
         config    {"pipeline_config": {...}, "eye": pose, "objects": [pose...], "target": int}
                   (a reload: a new pipeline, current poses carried over; see docs)
+        nav       {"action": "snap" | "pivot" | "stop_spin" | "undo" | "redo",
+                   "view": str (snap), "pivot": [3] (pivot; absent: cleared)}
     """
 
     t_ns: int
@@ -189,7 +192,7 @@ class PoseBlock:
 Record = Reading | ControlRecord | PoseRecord
 Block = RelBlock | PoseBlock
 
-CONTROL_OPS = ("reset", "target", "mode", "viewport", "eye", "config")
+CONTROL_OPS = ("reset", "target", "mode", "viewport", "eye", "config", "nav")
 RECORD_KINDS = ("rel", "abs", "6dof", "status", "tick", "ctl", "pose", "rels", "poses")
 
 
@@ -417,6 +420,12 @@ def _check_control(op: str, args: dict[str, Any]) -> None:
     elif op == "eye":
         _floats(args, "eye_t", 3)
         _floats(args, "eye_q", 4)
+    elif op == "nav":
+        _str(args, "action")
+        if "view" in args:
+            _str(args, "view")
+        if "pivot" in args:
+            _floats(args, "pivot", 3)
     elif op == "config" and not isinstance(args.get("pipeline_config"), dict):
         raise ValueError("a config control needs a 'pipeline_config' object")
 

@@ -109,6 +109,21 @@ def viewport_control(t_ns: int, vp: Viewport, eye: RigTForm | None = None) -> Co
     return ControlRecord(t_ns, "viewport", args)
 
 
+def nav_control(
+    t_ns: int,
+    action: str,
+    view: str | None = None,
+    pivot: tuple[float, float, float] | None = None,
+) -> ControlRecord:
+    """`Pipeline.navigate(action, view=, pivot=, t_ns=)` (the stream protocol's NAVIGATE)."""
+    args: dict[str, Any] = {"action": action}
+    if view is not None:
+        args["view"] = view
+    if pivot is not None:
+        args["pivot"] = [float(c) for c in pivot]
+    return ControlRecord(t_ns, "nav", args)
+
+
 def eye_control(t_ns: int, eye: RigTForm) -> ControlRecord:
     return ControlRecord(
         t_ns, "eye", {"eye_t": [float(c) for c in eye.t], "eye_q": [float(c) for c in eye.r]}
@@ -165,6 +180,12 @@ def apply_control(
         return pipeline, []
     if op == "eye":
         return pipeline, pipeline.set_eye(RigTForm(tuple(a["eye_t"]), Quat(*a["eye_q"])))
+    if op == "nav":
+        pv = a.get("pivot")
+        pivot = None if pv is None else (float(pv[0]), float(pv[1]), float(pv[2]))
+        return pipeline, pipeline.navigate(
+            a["action"], view=a.get("view"), pivot=pivot, t_ns=rec.t_ns
+        )
     if op == "config":
         new = Pipeline(pipeline_config_from_json(a["pipeline_config"], path))
         if "eye" in a and "objects" in a:

@@ -18,7 +18,7 @@ import socket
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from types import TracebackType
 
@@ -520,8 +520,21 @@ class PoseClient:
         return self._request(lambda rid: P.encode_select_target(rid, target), wait, timeout)
 
     def set_mode(self, mode: str, *, wait: bool = False, timeout: float = 2.0) -> int:
-        """`arcball`, `trackball` or `rolling`."""
+        """`arcball`, `trackball`, `rolling` or `turntable`."""
         return self._request(lambda rid: P.encode_set_mode(rid, mode), wait, timeout)
+
+    def navigate(
+        self,
+        action: str,
+        view: str | None = None,
+        pivot: Sequence[float] | None = None,
+        *,
+        wait: bool = False,
+        timeout: float = 2.0,
+    ) -> int:
+        """`snap` (to `view`: front, back, left, right, top, bottom, iso, nearest), `pivot`
+        (set to a world point), `clear_pivot`, `stop_spin`, `undo`, `redo`."""
+        return self._request(lambda rid: P.encode_navigate(rid, action, view, pivot), wait, timeout)
 
     def send_viewport(
         self,

@@ -66,6 +66,7 @@ class MsgType(IntEnum):
     SET_MODE = 0x84
     SET_VIEWPORT = 0x85
     SUBSCRIBE = 0x86
+    NAVIGATE = 0x87
 
 
 class ErrorCode(IntEnum):
@@ -132,6 +133,7 @@ _SELECT_TARGET = struct.Struct("<IH2x")
 _SET_MODE = struct.Struct("<IB3x")
 _SET_VIEWPORT = struct.Struct("<IIII8d")  # id, width, height, flags, fovy, eye t xyz, eye q wxyz
 _SUBSCRIBE = struct.Struct("<IIQ")  # id, max rate Hz (0 = unlimited), target mask (0 = all)
+_NAVIGATE = struct.Struct("<IBB2x3d")  # id, action, view, reserved, pivot x y z
 
 POSE_FRAME_SIZE: Final = _POSE_FRAME.size  # 80
 VIEWPORT_HAS_EYE: Final = 0x1
@@ -142,7 +144,30 @@ _FIXED_CONTROL_SIZES: Final = {
     MsgType.SET_MODE: _SET_MODE.size,
     MsgType.SET_VIEWPORT: _SET_VIEWPORT.size,
     MsgType.SUBSCRIBE: _SUBSCRIBE.size,
+    MsgType.NAVIGATE: _NAVIGATE.size,
 }
+
+# Fixed on the wire. Actions: what Pipeline.navigate does; views: the named views.
+NAV_ACTION_CODES: Final[dict[str, int]] = {
+    "snap": 0,
+    "pivot": 1,  # set the pivot to the message's point
+    "clear_pivot": 2,
+    "stop_spin": 3,
+    "undo": 4,
+    "redo": 5,
+}
+NAV_ACTION_NAMES: Final[dict[int, str]] = {v: k for k, v in NAV_ACTION_CODES.items()}
+VIEW_CODES: Final[dict[str, int]] = {
+    "front": 0,
+    "back": 1,
+    "left": 2,
+    "right": 3,
+    "top": 4,
+    "bottom": 5,
+    "iso": 6,
+    "nearest": 7,
+}
+VIEW_NAMES: Final[dict[int, str]] = {v: k for k, v in VIEW_CODES.items()}
 
 
 # ----- messages ---------------------------------------------------------------
@@ -182,7 +207,18 @@ class SetViewport:
         return Viewport(self.width, self.height, self.fovy_deg, base.z_near, base.z_far)
 
 
-ControlMessage = Reset | SelectTarget | SetMode | SetViewport
+@dataclass(frozen=True, slots=True)
+class Navigate:
+    """A navigation request: snap to `view`, set the pivot to `pivot` (world point),
+    clear it, stop a spin, undo or redo (docs/protocol.md)."""
+
+    request_id: int
+    action: str
+    view: str | None = None
+    pivot: tuple[float, float, float] | None = None
+
+
+ControlMessage = Reset | SelectTarget | SetMode | SetViewport | Navigate
 """What the server hands to the daemon's control handler."""
 
 
@@ -392,6 +428,31 @@ def encode_set_mode(request_id: int, mode: str) -> bytes:
     return _frame(MsgType.SET_MODE, _SET_MODE.pack(request_id, code))
 
 
+def encode_navigate(
+    request_id: int,
+    action: str,
+    view: str | None = None,
+    pivot: Sequence[float] | None = None,
+) -> bytes:
+    """NAVIGATE: `action` one of NAV_ACTION_CODES; "snap" needs `view`, "pivot" a point."""
+    code = NAV_ACTION_CODES.get(action)
+    if code is None:
+        raise ValueError(f"action must be one of {', '.join(NAV_ACTION_CODES)}, got {action!r}")
+    vcode = 0
+    if action == "snap":
+        if view not in VIEW_CODES:
+            raise ValueError(f"snap needs a view, one of {', '.join(VIEW_CODES)}, got {view!r}")
+        vcode = VIEW_CODES[view]
+    x = y = z = 0.0
+    if action == "pivot":
+        if pivot is None or len(pivot) != 3 or not _finite(*pivot):
+            raise ValueError(f"pivot needs a finite point [x, y, z], got {pivot!r}")
+        if max(abs(float(c)) for c in pivot) > MAX_EYE_COORD:
+            raise ValueError(f"pivot coordinates must be within +-{MAX_EYE_COORD:g}")
+        x, y, z = (float(c) for c in pivot)
+    return _frame(MsgType.NAVIGATE, _NAVIGATE.pack(request_id, code, vcode, x, y, z))
+
+
 def encode_set_viewport(
     request_id: int, width: int, height: int, fovy_deg: float, eye: RigTForm | None = None
 ) -> bytes:
@@ -589,7 +650,8 @@ def _decode_control(mtype: int, payload: bytes, rid: int) -> ServerEvent:
                 ErrorCode.BAD_VALUE,
                 mtype,
                 rid,
-                f"mode code must be 0 (arcball), 1 (trackball) or 2 (rolling), got {code}",
+                f"mode code must be 0 (arcball), 1 (trackball), 2 (rolling) or 3 (turntable), "
+                f"got {code}",
             )
         return SetMode(rid, mode)
     if mtype == MsgType.SET_VIEWPORT:
@@ -603,6 +665,30 @@ def _decode_control(mtype: int, payload: bytes, rid: int) -> ServerEvent:
         if eye is not None:
             eye = eye.normalized()
         return SetViewport(rid, w, h, fovy, eye)
+    if mtype == MsgType.NAVIGATE:
+        _, acode, vcode, x, y, z = _NAVIGATE.unpack(payload)
+        action = NAV_ACTION_NAMES.get(acode)
+        if action is None:
+            allowed = ", ".join(f"{v} ({k})" for k, v in NAV_ACTION_CODES.items())
+            return _error(ErrorCode.BAD_VALUE, mtype, rid, f"action must be {allowed}, got {acode}")
+        if action == "snap":
+            view = VIEW_NAMES.get(vcode)
+            if view is None:
+                allowed = ", ".join(f"{v} ({k})" for k, v in VIEW_CODES.items())
+                return _error(
+                    ErrorCode.BAD_VALUE, mtype, rid, f"view must be {allowed}, got {vcode}"
+                )
+            return Navigate(rid, "snap", view=view)
+        if action == "pivot":
+            if not _finite(x, y, z) or max(abs(x), abs(y), abs(z)) > MAX_EYE_COORD:
+                return _error(
+                    ErrorCode.BAD_VALUE,
+                    mtype,
+                    rid,
+                    f"pivot must be finite, within +-{MAX_EYE_COORD:g}, got {(x, y, z)!r}",
+                )
+            return Navigate(rid, "pivot", pivot=(x, y, z))
+        return Navigate(rid, action)
     # SUBSCRIBE: the only other fixed-size type
     _, rate, mask = _SUBSCRIBE.unpack(payload)
     if rate > MAX_RATE_HZ:

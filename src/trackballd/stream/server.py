@@ -699,6 +699,7 @@ _CONTROL_TYPES: dict[type, int] = {
     P.SelectTarget: P.MsgType.SELECT_TARGET,
     P.SetMode: P.MsgType.SET_MODE,
     P.SetViewport: P.MsgType.SET_VIEWPORT,
+    P.Navigate: P.MsgType.NAVIGATE,
 }
 
 
