@@ -74,3 +74,54 @@ def test_wrong_size_is_bad_size():
 def test_turntable_mode_on_the_wire():
     (ev,) = opened().receive_data(P.encode_set_mode(2, "turntable"))
     assert ev == P.SetMode(2, "turntable")
+
+
+# ----- server -> client: STATE and SCENE ---------------------------------------------
+
+
+def client() -> P.ClientConnection:
+    c = P.ClientConnection()
+    c.receive_data(P.encode_welcome(P.PROTOCOL_VERSION, 1000, 0))
+    return c
+
+
+def test_state_round_trips():
+    for st in (
+        P.State(2, 3, "turntable", (0.5, -1.0, 2.25), 3.5, True, 123),
+        P.State(0, 1, "arcball", None, 0.0, False, 0),
+    ):
+        (ev,) = client().receive_data(P.encode_state(st))
+        assert ev == st
+
+
+def test_scene_of_many_targets_is_cut_into_frames_and_comes_back_bit_for_bit():
+    import random
+
+    from trackballd.geometry import Quat, RigTForm
+
+    rnd = random.Random(1)
+    poses = [
+        RigTForm(
+            (rnd.uniform(-9, 9), rnd.uniform(-9, 9), rnd.uniform(-9, 9)),
+            Quat.from_axis_angle((rnd.random(), rnd.random(), 1.0), rnd.uniform(0, 3)),
+        )
+        for _ in range(40)
+    ]
+    frames = P.encode_scene(poses)
+    assert len(frames) == 3 and all(len(f) <= 4 + P.MAX_SERVER_PAYLOAD for f in frames)
+    c = client()
+    got = {}
+    for ev in c.receive_data(b"".join(frames)):
+        assert isinstance(ev, P.ScenePoses)
+        got.update(enumerate(ev.poses, start=ev.first))
+    assert [got[i] for i in range(40)] == poses
+
+
+def test_truncated_scene_is_a_protocol_error():
+    from trackballd.errors import ProtocolError
+    from trackballd.geometry import RigTForm
+
+    (frame,) = P.encode_scene([RigTForm(), RigTForm()])
+    bad = frame[:2] + struct.pack("<H", len(frame) - 4 - 8) + frame[4:-8]
+    with pytest.raises(ProtocolError, match="SCENE"):
+        client().receive_data(bad)

@@ -31,6 +31,7 @@ from ..devices.logfile import ControlRecord, LogWriter
 from ..devices.readings import DeviceStatus, Reading, Status, Tick
 from ..devices.urls import open_url
 from ..errors import ConfigError, RecordingError, TrackballdError
+from ..geometry import RigTForm
 from ..record.configjson import pipeline_config_to_json
 from ..record.recorder import (
     config_control,
@@ -126,6 +127,7 @@ class Daemon:
         self.skipped_readings = 0
         # Ticks: the pipeline's clock while something moves on its own (spin, snap, held puck)
         self._tick_handle: asyncio.TimerHandle | None = None
+        self._state_key: tuple[Any, ...] | None = None
         self._tick_seq = 0
         self.ticks = 0
 
@@ -146,6 +148,9 @@ class Daemon:
                 except TrackballdError as e:
                     raise ConfigError(f"devices[{i}].url = {entry.url!r}: {e}") from None
             await self._start_outputs()
+            if self.server is not None:
+                self.server.scene_provider = self._scene_poses
+            self._publish_state()
             self._start_recording()
             for entry in self.config.devices:
                 self._start_device(entry)
@@ -314,7 +319,33 @@ class Daemon:
             self.server.flush()
         if self.recorder is not None:
             self._flush_recording()
+        self._publish_state()
         self._schedule_tick()
+
+    def _scene_poses(self) -> list[RigTForm]:
+        """Every target's pose now, moved or not (the eye first): what a client that
+        connects gets in SCENE frames, so it draws the daemon's scene, not its defaults."""
+        poses = self.pipeline.poses()
+        return [poses[t] for t in range(len(poses))]
+
+    def _publish_state(self) -> None:
+        """Target, mode, pivot and spin to clients when one of them changed."""
+        if self.server is None:
+            return
+        pl = self.pipeline
+        spin = pl.spin
+        key = (
+            pl.target,
+            len(pl.config.objects) + 1,
+            pl.mode(),
+            pl.pivot,
+            0.0 if spin is None else spin.speed,
+            pl.animating,
+        )
+        if key == self._state_key:
+            return
+        self._state_key = key
+        self.server.publish_state(P.State(*key, t_ns=time.monotonic_ns()))
 
     def _schedule_tick(self) -> None:
         """Feed a Tick one output period from now while the pipeline animates (only then:
@@ -483,6 +514,7 @@ class Daemon:
             self._record(ctl)
         for p in poses:
             self._publish(p)
+        self._publish_state()
         self._schedule_tick()
 
     # ----- reload and housekeeping ---------------------------------------------

@@ -128,6 +128,8 @@ class PoseClient:
         self._next_attempt = 0.0
         self._lost_reason: str | None = None
         self._goodbye: P.Goodbye | None = None
+        self._state: P.State | None = None  # kept across reconnects until a new one
+        self._scene: dict[int, RigTForm] = {}
         self._fatal: ProtocolError | None = None
         self._ever_started = False
         self._welcomed_before = False
@@ -343,6 +345,11 @@ class PoseClient:
                 self._errors.append(ev)
         elif isinstance(ev, P.Goodbye):
             self._goodbye = ev
+        elif isinstance(ev, P.State):
+            self._state = ev
+        elif isinstance(ev, P.ScenePoses):
+            for i, rbt in enumerate(ev.poses, start=ev.first):
+                self._scene[i] = rbt
 
     def _on_open(self) -> None:
         if self._max_rate or self._mask:
@@ -450,6 +457,17 @@ class PoseClient:
         return p
 
     # ----- state --------------------------------------------------------------
+    @property
+    def scene(self) -> dict[int, RigTForm]:
+        """Every target's pose as the daemon had it when we connected (SCENE); the poses
+        streamed since are newer (`latest`)."""
+        return dict(self._scene)
+
+    @property
+    def state(self) -> P.State | None:
+        """The daemon's last STATE (target, mode, pivot, spin), None before the first."""
+        return self._state
+
     @property
     def status(self) -> dict[str, DeviceState]:
         """Last reported status per device name."""

@@ -59,6 +59,8 @@ class MsgType(IntEnum):
     ACK = 0x06
     ERROR = 0x07
     GOODBYE = 0x08
+    STATE = 0x09
+    SCENE = 0x0A
     # client -> server
     HELLO = 0x81
     RESET = 0x82
@@ -126,6 +128,14 @@ _HEARTBEAT = struct.Struct("<qQQ")  # server t_ns, newest published seq, superse
 _ACK = struct.Struct("<IB3x")  # request id, type acknowledged
 _ERROR = struct.Struct("<HBxI")  # code, offending type, request id, then UTF-8 message
 _GOODBYE = struct.Struct("<H")  # code, then UTF-8 text
+# target, targets (eye + objects), mode, flags, reserved, pivot xyz, spin rad/s, t_ns
+_STATE = struct.Struct("<HHBB2x3ddq")
+_SCENE = struct.Struct("<HH")  # first target, count, then count x (t xyz, q wxyz) f64
+_SCENE_POSE = struct.Struct("<7d")
+SCENE_MAX_POSES: Final = (MAX_SERVER_PAYLOAD - _SCENE.size) // _SCENE_POSE.size  # 18
+STATE_PIVOT: Final = 0x1  # the pivot fields are set (else rotations turn about each origin)
+STATE_SPINNING: Final = 0x2  # an inertial spin goes on
+STATE_ANIMATING: Final = 0x4  # something moves on its own (spin, snap animation, held puck)
 _HELLO = struct.Struct("<4sHHI")  # magic, min version, max version, reserved, then token
 _REQ = struct.Struct("<I")  # every client message after HELLO starts with a request id
 _RESET = struct.Struct("<I")
@@ -312,7 +322,41 @@ class Goodbye:
     text: str
 
 
-ClientEvent = Welcome | Pose | DeviceEntry | StatusEvent | Heartbeat | Ack | ErrorReply | Goodbye
+@dataclass(frozen=True, slots=True)
+class State:
+    """The daemon's navigation state (sent on connect and on every change): the current
+    target, how many targets the scene has (the eye and the objects: 1 + N), the mode,
+    the pivot (None: each target's own origin), the spin's angular speed (0: none)."""
+
+    target: int
+    n_targets: int
+    mode: Mode
+    pivot: tuple[float, float, float] | None
+    spin_rad_s: float
+    animating: bool
+    t_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class ScenePoses:
+    """Poses of targets first, first + 1, ... as the daemon has them (moved or not)."""
+
+    first: int
+    poses: tuple[RigTForm, ...]
+
+
+ClientEvent = (
+    Welcome
+    | Pose
+    | DeviceEntry
+    | StatusEvent
+    | Heartbeat
+    | Ack
+    | ErrorReply
+    | Goodbye
+    | State
+    | ScenePoses
+)
 
 
 def _name(enum: type[IntEnum], value: int) -> str:
@@ -395,6 +439,36 @@ def encode_error(code: int, ref_type: int, request_id: int, message: str) -> byt
     return _frame(
         MsgType.ERROR, _ERROR.pack(code, ref_type, request_id) + _text(message, MAX_TEXT_BYTES)
     )
+
+
+def encode_state(st: State) -> bytes:
+    flags = 0
+    px = py = pz = 0.0
+    if st.pivot is not None:
+        flags |= STATE_PIVOT
+        px, py, pz = st.pivot
+    if st.spin_rad_s:
+        flags |= STATE_SPINNING
+    if st.animating:
+        flags |= STATE_ANIMATING
+    return _frame(
+        MsgType.STATE,
+        _STATE.pack(
+            st.target, st.n_targets, MODE_CODES[st.mode], flags, px, py, pz, st.spin_rad_s,
+            st.t_ns,
+        ),
+    )  # fmt: skip
+
+
+def encode_scene(poses: Sequence[RigTForm]) -> list[bytes]:
+    """SCENE frames for every target's pose (eye first), SCENE_MAX_POSES per frame; at
+    most 65536 targets."""
+    out = []
+    for first in range(0, min(len(poses), 0x10000), SCENE_MAX_POSES):
+        chunk = poses[first : first + SCENE_MAX_POSES]
+        body = b"".join(_SCENE_POSE.pack(*r.t, *r.r) for r in chunk)
+        out.append(_frame(MsgType.SCENE, _SCENE.pack(first, len(chunk)) + body))
+    return out
 
 
 def encode_goodbye(code: int, text: str) -> bytes:
@@ -794,6 +868,26 @@ class ClientConnection:
             return Ack(*_ACK.unpack(p))
         if mtype == MsgType.ERROR:
             return _decode_error(p)
+        if mtype == MsgType.SCENE:
+            if len(p) < _SCENE.size:
+                raise ProtocolError("SCENE payload too short")
+            first, count = _SCENE.unpack_from(p)
+            _size(mtype, p, _SCENE.size + count * _SCENE_POSE.size)
+            poses = []
+            for i in range(count):
+                tx, ty, tz, w, x, y, z = _SCENE_POSE.unpack_from(
+                    p, _SCENE.size + i * _SCENE_POSE.size
+                )
+                poses.append(RigTForm((tx, ty, tz), Quat(w, x, y, z)))
+            return ScenePoses(first, tuple(poses))
+        if mtype == MsgType.STATE:
+            _size(mtype, p, _STATE.size)
+            target, n, mcode, flags, px, py, pz, spin, t_ns = _STATE.unpack(p)
+            mode = MODE_NAMES.get(mcode)
+            if mode is None:
+                raise ProtocolError(f"unknown mode code {mcode} in STATE")
+            pivot = (px, py, pz) if flags & STATE_PIVOT else None
+            return State(target, n, mode, pivot, spin, bool(flags & STATE_ANIMATING), t_ns)
         if mtype == MsgType.GOODBYE:
             if len(p) < _GOODBYE.size:
                 raise ProtocolError("GOODBYE payload too short")

@@ -35,12 +35,13 @@ import stat
 import struct
 import time
 from collections import deque
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 from ..controller import Pose
 from ..errors import ConfigError, ProtocolError, TrackballdError
+from ..geometry import RigTForm
 from . import protocol as P
 from .paths import default_socket_path, prepare_socket_dir
 
@@ -323,6 +324,9 @@ class PoseServer:
         self._tcp_addr: tuple[str, int] | None = None
         self._all: dict[_Client, None] = {}  # in connection order
         self._open: list[_Client] = []
+        self._state_frame: bytes | None = None
+        # every target's pose for a client that connects (the daemon's; None: none sent)
+        self.scene_provider: Callable[[], Sequence[RigTForm]] | None = None
         self._flush_handle: asyncio.Handle | None = None
         self._hb_task: asyncio.Task[None] | None = None
         self._started = False
@@ -485,6 +489,18 @@ class PoseServer:
         for c in self._open:
             c.send_reliable(frame)
 
+    def publish_state(self, state: P.State) -> None:
+        """The daemon's navigation state: to every client now and to each new one on
+        connect (after its device table), so a viewer draws the daemon's scene and HUD."""
+        if self._closed:
+            return
+        frame = P.encode_state(state)
+        if frame == self._state_frame:
+            return
+        self._state_frame = frame
+        for c in self._open:
+            c.send_reliable(frame)
+
     def _add_device(self, device_id: str) -> int:
         idx = len(self._device_frames)
         if idx > 0xFFFF:
@@ -536,6 +552,10 @@ class PoseServer:
         c.reliable.append(P.encode_welcome(version, hb_ms, time.monotonic_ns()))
         c.reliable.extend(self._device_frames)
         c.reliable.extend(self._status_frames.values())
+        if self._state_frame is not None:
+            c.reliable.append(self._state_frame)
+        if self.scene_provider is not None:
+            c.reliable.extend(P.encode_scene(self.scene_provider()))
         c.pending = dict(self._last_pose)  # a new viewer draws the current scene at once
         self._open.append(c)
         log.info("%s: connected (protocol v%d, %d clients)", c.peer, version, len(self._open))

@@ -119,16 +119,34 @@ class StreamSource:
 
     def poll(self) -> Snapshot:
         latest = dict(self.client.latest())  # non-blocking: whatever arrived last
-        poses = {t: p.rbt for t, p in latest.items()}
+        # the daemon's scene as it was when we connected (every target, moved or not),
+        # under what has been streamed since
+        poses = dict(getattr(self.client, "scene", None) or {})
+        poses.update((t, p.rbt) for t, p in latest.items())
         newest = max(latest.values(), key=lambda p: p.t_ns, default=None)
+        state = getattr(self.client, "state", None)
+        pivot = None
+        if state is not None:  # the daemon's word, not this viewer's last requests
+            self.target = state.target
+            self.mode = state.mode
+            self._n_objects = state.n_targets - 1
+            pivot = state.pivot
         self._n_objects = max(self._n_objects, max(poses, default=0))
         eye = poses.get(EYE_TARGET, self._default_eye)
-        centre = RigTForm() if self.target == EYE_TARGET else poses.get(self.target, RigTForm())
+        vp = self.viewport
+        sphere: Sphere | None
+        if pivot is None and self.target == EYE_TARGET:
+            # the controller's ball for the eye sits at the window centre
+            r = self._radius_fraction * min(vp.width, vp.height)
+            sphere = ((vp.width - 1) / 2.0, (vp.height - 1) / 2.0, r)
+        else:
+            centre = RigTForm(pivot) if pivot is not None else poses.get(self.target, RigTForm())
+            sphere = arcball_sphere(eye, centre, vp, self._radius_fraction)
         device = "" if newest is None else newest.device_id
         return Snapshot(
             poses=poses,
             newest_t_ns=None if newest is None else newest.t_ns,
-            sphere=arcball_sphere(eye, centre, self.viewport, self._radius_fraction),
+            sphere=sphere,
             device=device,
             status=self._status(device),
             mode=self.mode,
