@@ -57,4 +57,5 @@ def test_connect_gets_scene_and_state_and_changes_follow(daemon_factory) -> None
         snap = src.poll()
         # the eye as the target, no pivot: the ring at the window centre (docs/controller.md)
         vp = src.viewport
-        assert snap.sphere == ((vp.width - 1) / 2, (vp.height - 1) / 2, 0.25 * min(vp.width, vp.height))
+        r = 0.25 * min(vp.width, vp.height)
+        assert snap.sphere == ((vp.width - 1) / 2, (vp.height - 1) / 2, r)
