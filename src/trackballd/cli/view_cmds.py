@@ -65,7 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Open a window drawing the newest pose from the daemon's stream every frame, "
             "with the arcball circle and a HUD. Keys: o/Tab next target, m arcball/trackball, "
-            "r reset, h HUD, q/Esc quit. With --local there is no daemon: left drag rotates, "
+            "t turntable, r reset, 1/3/7 front/right/top view (Ctrl: back/left/bottom), "
+            "9 iso, n nearest axis-aligned view, z/y undo/redo, space stop spin, "
+            "h HUD, q/Esc quit. With --local there is no daemon: left drag rotates, "
             "right drag translates, middle drag or the wheel zooms."
         ),
     )

@@ -3,7 +3,11 @@
 The window's mouse drives a Pipeline in this process: left drag rotates, right
 drag translates, middle drag or the wheel zooms (the Pipeline's default button
 map), 'o' / Tab cycles the target through the objects and the eye, 'm'
-toggles arcball / trackball, 'r' resets.
+toggles arcball / trackball, 't' turntable, 'r' resets; 1 / 3 / 7 snap to the
+front / right / top view (with Ctrl: back / left / bottom), 9 iso, 'n' the
+nearest axis-aligned view, 'z' / 'y' undo / redo, space stops a spin. While
+something moves on its own (a spin, a snap animation) each frame feeds the
+pipeline a `Tick` from the injected clock.
 
 Mouse events become the same `Reading` values a device produces, so the
 window exercises the daemon's code path: the cursor as an `AbsolutePosition`
@@ -19,9 +23,9 @@ from collections.abc import Callable
 from ..controller.config import PipelineConfig, Viewport
 from ..controller.pipeline import Pipeline
 from ..controller.pose import Pose
-from ..devices.readings import AbsolutePosition, Reading, RelativeMotion
+from ..devices.readings import AbsolutePosition, Reading, RelativeMotion, Tick
 from ..geometry import RigTForm
-from .sources import Action, Snapshot, next_target, toggle_mode
+from .sources import NAV_ACTIONS, Action, Snapshot, next_target, toggle_mode
 
 LOCAL_DEVICE = "local-mouse"
 
@@ -122,6 +126,7 @@ class LocalSource:
         self.config = config or local_config()
         self.pipeline = pipeline if pipeline is not None else Pipeline(self.config)
         vp = self.config.viewport
+        self.clock = clock
         self.mouse = MouseReadings(vp.width, vp.height, clock=clock)
         self._newest: Pose | None = None
         self.poses_out = 0
@@ -134,6 +139,8 @@ class LocalSource:
                 self.poses_out += len(out)
 
     def poll(self) -> Snapshot:
+        if self.pipeline.animating:  # a frame is this process's output rate
+            self.feed([Tick(t_ns=self.clock())])
         return Snapshot(
             poses=dict(self.pipeline.poses()),
             newest_t_ns=None if self._newest is None else self._newest.t_ns,
@@ -157,6 +164,18 @@ class LocalSource:
             p.set_mode(toggle_mode(p.mode(self.mouse.device_id)))
         elif action == "reset":
             p.reset()
+        elif action == "turntable":
+            p.set_mode("turntable")
+        elif action == "snap" or action.startswith("view_"):
+            view = "nearest" if action == "snap" else action[len("view_") :]
+            self.feed_poses(p.snap(view, t_ns=self.clock()))
+        elif action in NAV_ACTIONS:
+            self.feed_poses(p.navigate(action))
+
+    def feed_poses(self, out: list[Pose]) -> None:
+        if out:
+            self._newest = out[-1]
+            self.poses_out += len(out)
 
     def pointer(self, x: float, y: float, buttons: int) -> None:
         self.feed(self.mouse.pointer(x, y, buttons))

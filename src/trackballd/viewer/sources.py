@@ -19,7 +19,24 @@ from ..errors import ProtocolError
 from ..geometry import RigTForm
 from .viewmath import Sphere, arcball_sphere
 
-Action = Literal["next_target", "toggle_mode", "reset"]
+Action = Literal[
+    "next_target",
+    "toggle_mode",
+    "reset",
+    "turntable",
+    "snap",
+    "view_front",
+    "view_back",
+    "view_left",
+    "view_right",
+    "view_top",
+    "view_bottom",
+    "view_iso",
+    "undo",
+    "redo",
+    "stop_spin",
+]
+NAV_ACTIONS: tuple[str, ...] = ("undo", "redo", "stop_spin")
 Clock = Callable[[], int]
 
 log = logging.getLogger(__name__)
@@ -86,6 +103,10 @@ class PoseClientLike(Protocol):
     def select_target(self, target: int) -> object: ...
 
     def set_mode(self, mode: str) -> object: ...
+
+    def navigate(
+        self, action: str, view: str | None = None, pivot: tuple[float, float, float] | None = None
+    ) -> object: ...
 
     def close(self) -> object: ...
 
@@ -186,6 +207,14 @@ class StreamSource:
             self._request("mode", lambda: self.client.set_mode(mode))
         elif action == "reset":
             self._request("reset", self.client.reset)
+        elif action == "turntable":
+            self.mode = "turntable"
+            self._request("mode", lambda: self.client.set_mode("turntable"))
+        elif action == "snap" or action.startswith("view_"):
+            view = "nearest" if action == "snap" else action[len("view_") :]
+            self._request("snap", lambda: self.client.navigate("snap", view))
+        elif action in NAV_ACTIONS:
+            self._request(action, lambda: self.client.navigate(action))
 
     def pointer(self, x: float, y: float, buttons: int) -> None:
         pass  # the daemon's devices move things; the window's mouse does not

@@ -262,11 +262,29 @@ class ViewerWindow:
         if width > 0 and height > 0 and self.renderer is not None:
             self._pending_viewport = replace(self.renderer.viewport, width=width, height=height)
 
-    def _on_key(self, _win: object, key: int, _scancode: int, action: int, _mods: int) -> None:
+    def _on_key(self, _win: object, key: int, _scancode: int, action: int, mods: int) -> None:
         glfw = self._glfw
         if action != glfw.PRESS:
             return
         act: Action | None = None
+        ctrl = bool(mods & glfw.MOD_CONTROL)
+        views: dict[int, tuple[Action, Action]] = {  # Blender's numpad views
+            glfw.KEY_1: ("view_front", "view_back"),
+            glfw.KEY_KP_1: ("view_front", "view_back"),
+            glfw.KEY_3: ("view_right", "view_left"),
+            glfw.KEY_KP_3: ("view_right", "view_left"),
+            glfw.KEY_7: ("view_top", "view_bottom"),
+            glfw.KEY_KP_7: ("view_top", "view_bottom"),
+        }
+        keys: dict[int, Action] = {
+            glfw.KEY_9: "view_iso",
+            glfw.KEY_KP_9: "view_iso",
+            glfw.KEY_N: "snap",
+            glfw.KEY_Z: "undo",
+            glfw.KEY_Y: "redo",
+            glfw.KEY_SPACE: "stop_spin",
+            glfw.KEY_T: "turntable",
+        }
         if key in (glfw.KEY_ESCAPE, glfw.KEY_Q):
             glfw.set_window_should_close(self._win, True)
         elif key in (glfw.KEY_O, glfw.KEY_TAB):
@@ -277,6 +295,10 @@ class ViewerWindow:
             act = "reset"
         elif key == glfw.KEY_H:
             self.show_hud = not self.show_hud
+        elif key in views:
+            act = views[key][1 if ctrl else 0]
+        elif key in keys:
+            act = keys[key]
         if act is not None:
             self.source.action(act)
             self._hud_lines = None  # show the change now
