@@ -183,5 +183,8 @@ class LocalSource:
     def scroll(self, clicks: float) -> None:
         self.feed(self.mouse.scroll(clicks))
 
+    def set_pivot(self, point: tuple[float, float, float] | None) -> None:
+        self.pipeline.set_pivot(point)
+
     def close(self) -> None:
         pass

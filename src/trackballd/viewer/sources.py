@@ -66,6 +66,9 @@ class ViewSource(Protocol):
 
     def scroll(self, clicks: float) -> None: ...
 
+    def set_pivot(self, point: tuple[float, float, float] | None) -> None:
+        """Rotations turn about this world point (None: each target's origin)."""
+
     def close(self) -> None: ...
 
 
@@ -221,6 +224,12 @@ class StreamSource:
 
     def scroll(self, clicks: float) -> None:
         pass
+
+    def set_pivot(self, point: tuple[float, float, float] | None) -> None:
+        if point is None:
+            self._request("pivot", lambda: self.client.navigate("clear_pivot"))
+        else:
+            self._request("pivot", lambda: self.client.navigate("pivot", None, point))
 
     def close(self) -> None:
         self.client.close()

@@ -22,7 +22,9 @@ from numpy.typing import NDArray
 
 from ..controller.config import Viewport
 from ..errors import TrackballdError
+from ..geometry import RigTForm
 from .hud import HudInfo
+from .pick import DoubleClick, pick_point
 from .renderer import FrameState, Renderer
 from .scene import Scene
 from .sources import Action, ViewSource
@@ -104,6 +106,8 @@ class ViewerWindow:
         self.renderer: Renderer | None = None
         self._buttons = 0
         self._cursor = (0.0, 0.0)
+        self._double = DoubleClick(clock)
+        self._last_poses: dict[int, RigTForm] = {}
         self._pending_viewport: Viewport | None = None
         self._hud_lines: tuple[str, ...] | None = None
         self._hud_due = 0.0
@@ -190,6 +194,7 @@ class ViewerWindow:
             self.renderer.set_viewport(vp)
             self.source.resize(vp)
         snap = self.source.poll()
+        self._last_poses = snap.poses
         now = self._clock()
         if self.show_hud and (self._hud_lines is None or now >= self._hud_due):
             age = None
@@ -309,9 +314,25 @@ class ViewerWindow:
         bit = 1 << button  # glfw: 0 left, 1 right, 2 middle; the readings' bit order
         if action == self._glfw.PRESS:
             self._buttons |= bit
+            if button == 0 and self._double.press(*self._cursor):
+                self.pick_pivot(*self._cursor)
         elif action == self._glfw.RELEASE:
             self._buttons &= ~bit
         self.source.pointer(*self._cursor, self._buttons)
+
+    def pick_pivot(self, x: float, y: float) -> tuple[float, float, float] | None:
+        """Double-click: the surface point under framebuffer point (x, y) becomes the
+        pivot (a miss changes nothing)."""
+        if self.renderer is None:
+            return None
+        eye, objs = self.renderer.eye_and_objects(self._last_poses)
+        p = pick_point(
+            x, y, self.renderer.viewport, eye, dict(objs), self.scene.model, self.scene.scale
+        )
+        if p is not None:
+            self.source.set_pivot(p)
+            self._hud_lines = None
+        return p
 
     def _on_cursor(self, _win: object, x: float, y: float) -> None:
         self._cursor = self._to_pixels(x, y)
