@@ -1050,8 +1050,13 @@ class Pipeline:
         through `feed` one by one.
         """
         cfg = self._config
-        if cfg.inertia or cfg.pivot is not None:
-            # the vector code knows neither the release velocity's samples nor the pivot
+        if (
+            cfg.inertia
+            or cfg.pivot is not None
+            or cfg.mapping_for(batch.device_id).mode == "turntable"
+        ):
+            # the vector code knows neither the release velocity's samples, nor the pivot,
+            # nor turntable angles: reading by reading, as fast as feed goes
             return _feed_each(self, batch)
         return run_batch(self, batch)
 
@@ -1182,9 +1187,20 @@ def _prune(trk: list[tuple[int, RigTForm, float, float]], t_ns: int) -> None:
 def _feed_each(pl: Pipeline, batch: RelativeBatch) -> PoseBatch:
     out: list[Pose] = []
     feed = pl.feed
-    for i in range(len(batch)):
-        out += feed(batch.reading(i))
-    return PoseBatch.from_poses(out, batch.device_id)
+    dev = batch.device_id
+    rm = RelativeMotion
+    for t, dx, dy, w, b in zip(
+        batch.t_ns.tolist(),
+        batch.dx.tolist(),
+        batch.dy.tolist(),
+        batch.wheel.tolist(),
+        batch.buttons.tolist(),
+        strict=True,
+    ):
+        poses = feed(rm(dx, dy, w, 0, b, t_ns=t, device_id=dev))
+        if poses:
+            out += poses
+    return PoseBatch.from_poses(out, dev)
 
 
 __all__ = ["NAV_ACTIONS", "Pipeline", "PoseBatch", "RelativeBatch", "drag_action"]
