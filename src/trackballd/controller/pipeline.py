@@ -338,10 +338,7 @@ class Pipeline:
     def set_pivot(self, pivot: tuple[float, float, float] | None) -> None:
         """Rotations turn about this world point (None: each target's own origin)."""
         self._drop_drags()
-        try:
-            self._m.set_pivot(pivot)
-        except ValueError:
-            raise
+        self._m.set_pivot(pivot)  # ValueError for a non-finite point
         p = self._m.pivot
         self._config = replace(self._config, pivot=p)
 
