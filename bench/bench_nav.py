@@ -1,15 +1,17 @@
 """Navigation modes: Pipeline.feed per reading and batch replay rate for turntable and inertia.
 
 * feed: the same hand-like relative drag readings as bench_controller (every reading
-  moves), timed in groups of 1000 calls, median of the per-call means (goal <= 3 us,
-  as the seed's modes). Turntable for an object and for the eye; arcball and
-  turntable with inertia on (each motion is also sampled for the release velocity);
-  arcball about a pivot.
+  moves), timed in groups of 1000 calls, the configurations in turn (so a machine whose
+  load changes during the run loads every row alike), median of the per-call means
+  (goal <= 3 us, as the seed's modes). Arcball without extras is the row for scale;
+  then turntable for an object and for the eye, arcball and turntable with inertia
+  (each motion is also sampled for the release velocity), arcball about a pivot.
 * feed(Tick) while a released drag spins: the cost of one spin step.
 * feed_batch: ten minutes of 1 kHz input (600 k readings, 1.5 s drags with 0.2 s
   pauses; with inertia every release starts a spin, and ticks are not part of the
-  input here). The vector path does not know turntable, inertia or a pivot, so these
-  go reading by reading through feed: the rate is feed's.
+  input here). Arcball with inertia is vectorised (the spans' poses are sampled for
+  the release velocity); the vector path knows no turntable angles or pivot, so
+  those go reading by reading through feed: the rate is feed's.
 """
 
 from __future__ import annotations
@@ -38,7 +40,9 @@ def _cfg(name: str):
     return base
 
 
-def _feed_cost(name: str, data) -> float:
+def _feed_costs(names, data) -> dict[str, float]:
+    """Median per-call cost of each configuration, the groups of 1000 calls timed in turn
+    (round robin), so a machine whose load changes during the run loads every row alike."""
     from trackballd.controller import Pipeline
     from trackballd.devices.readings import RelativeMotion
 
@@ -48,17 +52,21 @@ def _feed_cost(name: str, data) -> float:
         RelativeMotion(dx=int(a), dy=int(b), buttons=1, t_ns=int(t), device_id="tb")
         for a, b, t in zip(dx[:n].tolist(), dy[:n].tolist(), t_ns[:n].tolist(), strict=True)
     ]
-    pl = Pipeline(_cfg(name))
-    feed = pl.feed
-    feed(RelativeMotion(buttons=1, device_id="tb"))
-    means = []
+    feeds = {}
+    for name in names:
+        pl = Pipeline(_cfg(name))
+        pl.feed(RelativeMotion(buttons=1, device_id="tb"))
+        feeds[name] = pl.feed
+    means: dict[str, list[float]] = {name: [] for name in names}
     for g in range(GROUPS):
         chunk = readings[g * GROUP : (g + 1) * GROUP]
-        t0 = time.perf_counter()
-        for r in chunk:
-            feed(r)
-        means.append((time.perf_counter() - t0) / GROUP)
-    return statistics.median(means)
+        for name in names:
+            feed = feeds[name]
+            t0 = time.perf_counter()
+            for r in chunk:
+                feed(r)
+            means[name].append((time.perf_counter() - t0) / GROUP)
+    return {name: statistics.median(m) for name, m in means.items()}
 
 
 def _tick_cost(name: str) -> float:
@@ -109,7 +117,8 @@ def run() -> str:
         "arcball + inertia, object",
         "arcball about a pivot, object",
     )
-    rows = [[f"trackballd Pipeline.feed, {n}", fmt_us(_feed_cost(n, fast))] for n in names]
+    costs = _feed_costs(names, fast)
+    rows = [[f"trackballd Pipeline.feed, {n}", fmt_us(costs[n])] for n in names]
     for n in ("arcball + inertia, object", "turntable + inertia, object"):
         rows.append([f"trackballd Pipeline.feed(Tick) while spinning, {n}", fmt_us(_tick_cost(n))])
     feed_table = table(["per moving reading (every reading moves)", "median"], rows)
@@ -118,7 +127,12 @@ def run() -> str:
         ("~300 px/s, 70 % of readings zero", slow),
         ("~1200 px/s, every reading moves", fast),
     ):
-        for n in ("turntable, object", "turntable + inertia, object", "arcball + inertia, object"):
+        for n in (
+            "arcball, object (vectorised, for scale)",
+            "turntable, object",
+            "turntable + inertia, object",
+            "arcball + inertia, object",
+        ):
             secs, nrows = _batch(n, data)
             brows.append(
                 [f"feed_batch, {n}, {label}", f"{secs:.3f} s", fmt_rate(N_BATCH / secs),

@@ -343,3 +343,32 @@ def test_lost_puck_stops():
 
 def test_stop_threshold_is_small():
     assert STOP_RAD <= 1e-4
+
+
+@pytest.mark.parametrize("mode", ["arcball", "trackball"])
+def test_feed_batch_flings_as_feed_does_bit_for_bit(mode):
+    """The vector path samples its spans' poses for the release velocity: the spins after
+    its releases are feed's, pose for pose."""
+    from trackballd.controller import RelativeBatch
+
+    rnd = np.random.default_rng(12)
+    n = 6 * 900 + 760  # ends 60 readings after a release
+    t_ns = np.cumsum(rnd.integers(800_000, 1_200_000, n))
+    dx = rnd.integers(-6, 7, n)
+    dy = rnd.integers(-6, 7, n)
+    buttons = ((np.arange(n) % 900) < 700).astype(np.int64)  # releases mid-motion
+    wheel = np.zeros(n, np.int64)
+    batch = RelativeBatch(DEV, t_ns, dx, dy, wheel, buttons)
+    a, b = Pipeline(cfg(mode)), Pipeline(cfg(mode))
+    fed = []
+    for i in range(n):
+        fed += a.feed(batch.reading(i))
+    pb = b.feed_batch(batch)
+    got = [(p.seq, p.t_ns, p.rbt) for p in pb.to_poses()]
+    assert [(p.seq, p.t_ns, p.rbt) for p in fed] == got
+    assert a.spin is not None and b.spin is not None
+    assert (a.spin.axis, a.spin.omega, a.spin.t0) == (b.spin.axis, b.spin.omega, b.spin.t0)
+    t = int(t_ns[-1])
+    for k in range(1, 50):
+        pa, pb2 = a.feed(Tick(t_ns=t + k * 7 * MS)), b.feed(Tick(t_ns=t + k * 7 * MS))
+        assert [p.rbt for p in pa] == [p.rbt for p in pb2]

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from ..devices.readings import RelativeMotion
 from ..geometry import Quat, RigTForm
+from .inertia import WINDOW_NS
 from .pose import Pose
 
 if TYPE_CHECKING:
@@ -390,10 +391,15 @@ def _run_span(pl: Pipeline, dev: _Dev, run: _Run, i0: int, i1: int, out: _Out) -
                 break  # nothing to drag with these buttons: the rest moves nothing
             continue
         step = dev.step
+        r0 = out.n
         if step == pl._step_free:
             _rotate_span(pl, dev, d, run, i0, i1, out)
+            if d.trk is not None:
+                _sample(d.trk, out, r0)
         elif step == pl._step_roll and d.axis is None:
             _roll_span(pl, dev, d, run, i0, i1, out)
+            if d.trk is not None:
+                _sample(d.trk, out, r0)
         elif step == pl._step_translate:
             _translate_span(pl, dev, d, run, i0, i1, out)
         else:
@@ -402,6 +408,26 @@ def _run_span(pl: Pipeline, dev: _Dev, run: _Run, i0: int, i1: int, out: _Out) -
                     out.add_poses(pl.feed(run.reading(j)))
         break
     pl._last_t = int(run.t_ns[i1 - 1])
+
+
+def _sample(trk: list[tuple[int, RigTForm, float, float]], out: _Out, r0: int) -> None:
+    """Inertia: the span's poses (rows r0..) as release-velocity samples, as feed appends
+    them, but only those a release can still use: the last 2 windows and one before
+    (release_spin picks the latest sample at least one window before the release)."""
+    r1 = out.n
+    if r1 <= r0:
+        return
+    t_ns = out.t_ns
+    cut = int(t_ns[r1 - 1]) - 2 * WINDOW_NS
+    k = r0 + int(np.searchsorted(t_ns[r0:r1], cut, side="right"))
+    k = max(r0, k - 1)
+    if k > r0:
+        trk.clear()  # every earlier sample is older than the one kept before the cut
+    ts = t_ns[k:r1].tolist()
+    tt = out.t[k:r1].tolist()
+    qq = out.q[k:r1].tolist()
+    for t, (x, y, z), q in zip(ts, tt, qq, strict=True):
+        trk.append((t, _new(RigTForm, ((x, y, z), _new(Quat, q))), 0.0, 0.0))
 
 
 def _rows(pl: Pipeline, d: _Drag, run: _Run, i0: int, i1: int, out: _Out) -> tuple[slice, Any]:

@@ -1047,13 +1047,9 @@ class Pipeline:
         through `feed` one by one.
         """
         cfg = self._config
-        if (
-            cfg.inertia
-            or cfg.pivot is not None
-            or cfg.mapping_for(batch.device_id).mode == "turntable"
-        ):
-            # the vector code knows neither the release velocity's samples, nor the pivot,
-            # nor turntable angles: reading by reading, as fast as feed goes
+        if cfg.pivot is not None or cfg.mapping_for(batch.device_id).mode == "turntable":
+            # the vector code knows neither the pivot nor turntable angles: reading by
+            # reading, as fast as feed goes (inertia it knows: it samples the spans' poses)
             return _feed_each(self, batch)
         return run_batch(self, batch)
 
