@@ -10,8 +10,8 @@
 * feed_batch: ten minutes of 1 kHz input (600 k readings, 1.5 s drags with 0.2 s
   pauses; with inertia every release starts a spin, and ticks are not part of the
   input here). Arcball with inertia is vectorised (the spans' poses are sampled for
-  the release velocity); the vector path knows no turntable angles or pivot, so
-  those go reading by reading through feed: the rate is feed's.
+  the release velocity); turntable runs its yaw and pitch clamp as a float loop and
+  vectorises the quaternions; a pivot goes through feed (not measured here).
 """
 
 from __future__ import annotations

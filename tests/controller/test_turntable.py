@@ -231,3 +231,39 @@ def test_a_pitch_outside_the_limits_moves_back_in_but_not_further_out():
             d.theta = theta
             man._turn(d, 0.0, -delta / d.inv_r)
             assert d.theta == clamp_pitch(theta, delta, man.pitch_limits[0], man.pitch_limits[1])
+
+
+@pytest.mark.parametrize("target", [EYE_TARGET, 1])
+@pytest.mark.parametrize("up", [(0.0, 1.0, 0.0), (0.3, -0.2, 1.0)])
+@pytest.mark.parametrize("inertia", [False, True])
+def test_feed_batch_is_feed_bit_for_bit(target, up, inertia):
+    """The vector path's turntable spans: the same poses as feed, to the last bit, and the
+    same state after (a spin, the pitch at a limit, the next drag)."""
+    from dataclasses import replace
+
+    from trackballd.controller import RelativeBatch
+    from trackballd.devices.readings import Tick
+
+    cfg = replace(config(target, tuple(unit(up)), limits=(-40.0, 50.0)), inertia=inertia)
+    rnd = np.random.default_rng(8)
+    n = 5 * 700 + 640  # ends 40 readings after a release
+    t_ns = np.cumsum(rnd.integers(800_000, 1_200_000, n))
+    dx = rnd.integers(-9, 10, n) * (rnd.random(n) < 0.8)
+    dy = rnd.integers(-30, 31, n) * (rnd.random(n) < 0.8)  # reaches the pitch limits
+    buttons = ((np.arange(n) % 700) < 600).astype(np.int64)
+    batch = RelativeBatch(DEV, t_ns, dx, dy, np.zeros(n, np.int64), buttons)
+    a, b = Pipeline(cfg), Pipeline(cfg)
+    fed = []
+    for i in range(n):
+        fed += a.feed(batch.reading(i))
+    got = b.feed_batch(batch).to_poses()
+    assert [(p.seq, p.t_ns, p.target, p.rbt) for p in fed] == [
+        (p.seq, p.t_ns, p.target, p.rbt) for p in got
+    ]
+    assert a.poses() == b.poses()
+    assert (a.spin is not None) == inertia == (b.spin is not None)
+    t = int(t_ns[-1])
+    for k in range(1, 20):
+        assert [p.rbt for p in a.feed(Tick(t_ns=t + k * 9_000_000))] == [
+            p.rbt for p in b.feed(Tick(t_ns=t + k * 9_000_000))
+        ]

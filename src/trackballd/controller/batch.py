@@ -23,6 +23,7 @@ a different order), at millions of readings per second:
 
 from __future__ import annotations
 
+import math
 import mmap
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -400,6 +401,8 @@ def _run_span(pl: Pipeline, dev: _Dev, run: _Run, i0: int, i1: int, out: _Out) -
             _roll_span(pl, dev, d, run, i0, i1, out)
             if d.trk is not None:
                 _sample(d.trk, out, r0)
+        elif step == pl._step_turn and d.pv is None:
+            _turn_span(pl, dev, d, run, i0, i1, out)
         elif step == pl._step_translate:
             _translate_span(pl, dev, d, run, i0, i1, out)
         else:
@@ -410,7 +413,83 @@ def _run_span(pl: Pipeline, dev: _Dev, run: _Run, i0: int, i1: int, out: _Out) -
     pl._last_t = int(run.t_ns[i1 - 1])
 
 
-def _sample(trk: list[tuple[int, RigTForm, float, float]], out: _Out, r0: int) -> None:
+def _turn_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int, out: _Out) -> None:
+    """Turntable drag of a relative device: the yaw and clamped pitch run sequentially on
+    floats (the clamp depends on the path), with math's cos and sin as feed's; the
+    quaternion products are vectorised in feed's order of operations (bit for bit)."""
+    k = d.inv_r
+    lo, hi = pl._m._pitch
+    eye = d.target == 0
+    sx, sy = dev.sx, dev.sy
+    psi, th = d.psi, d.theta
+    cos, sin = math.cos, math.sin
+    psis: list[float] = []
+    ths: list[float] = []
+    trig: list[tuple[float, float, float, float]] = []
+    for a, b in zip(run.dx[i0:i1].tolist(), run.dy[i0:i1].tolist(), strict=True):
+        if not (a or b):
+            continue
+        px = sx * a
+        py = sy * b
+        theta = th
+        if eye:
+            psi = psi - px * k
+            th = theta + py * k
+        else:
+            psi = psi + px * k
+            th = theta - py * k
+        if th > hi:
+            th = hi if theta <= hi else min(th, theta)
+        elif th < lo:
+            th = lo if theta >= lo else max(th, theta)
+        hp = 0.5 * psi
+        ht = 0.5 * th
+        trig.append((cos(hp), sin(hp), cos(ht), sin(ht)))
+        psis.append(psi)
+        ths.append(th)
+    d.psi, d.theta = psi, th
+    sl, _ = _rows(pl, d, run, i0, i1, out)
+    if sl.stop == sl.start:
+        return
+    c = np.asarray(trig, np.float64)
+    cy, sy_, cx, sx_ = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
+    frame = d.frame
+    assert frame is not None
+    if frame.eye:  # Ry(psi) Rx(theta)
+        kw, kx, ky, kz = cy * cx, cy * sx_, sy_ * cx, -sy_ * sx_
+    else:  # Rx(theta) Ry(psi)
+        kw, kx, ky, kz = cx * cy, sx_ * cy, cx * sy_, sx_ * sy_
+    if not frame.lid:
+        aw, ax, ay, az = frame.left
+        kw, kx, ky, kz = (
+            aw * kw - ax * kx - ay * ky - az * kz,
+            aw * kx + kw * ax + ay * kz - az * ky,
+            aw * ky + kw * ay + az * kx - ax * kz,
+            aw * kz + kw * az + ax * ky - ay * kx,
+        )
+    if not frame.rid:
+        bw, bx, by, bz = frame.right
+        kw, kx, ky, kz = (
+            kw * bw - kx * bx - ky * by - kz * bz,
+            kw * bx + bw * kx + ky * bz - kz * by,
+            kw * by + bw * ky + kz * bx - kx * bz,
+            kw * bz + bw * kz + kx * by - ky * bx,
+        )
+    out.t[sl] = d.t0
+    q = out.q[sl]
+    q[:, 0], q[:, 1], q[:, 2], q[:, 3] = kw, kx, ky, kz
+    _set_last(pl, d, out, sl)
+    if d.trk is not None:
+        _sample(d.trk, out, sl.start, psis, ths)
+
+
+def _sample(
+    trk: list[tuple[int, RigTForm, float, float]],
+    out: _Out,
+    r0: int,
+    psis: list[float] | None = None,
+    ths: list[float] | None = None,
+) -> None:
     """Inertia: the span's poses (rows r0..) as release-velocity samples, as feed appends
     them, but only those a release can still use: the last 2 windows and one before
     (release_spin picks the latest sample at least one window before the release)."""
@@ -426,8 +505,11 @@ def _sample(trk: list[tuple[int, RigTForm, float, float]], out: _Out, r0: int) -
     ts = t_ns[k:r1].tolist()
     tt = out.t[k:r1].tolist()
     qq = out.q[k:r1].tolist()
-    for t, (x, y, z), q in zip(ts, tt, qq, strict=True):
-        trk.append((t, _new(RigTForm, ((x, y, z), _new(Quat, q))), 0.0, 0.0))
+    n = r1 - k
+    ps = [0.0] * n if psis is None else psis[k - r0 :]
+    th = [0.0] * n if ths is None else ths[k - r0 :]
+    for t, (x, y, z), q, a, b in zip(ts, tt, qq, ps, th, strict=True):
+        trk.append((t, _new(RigTForm, ((x, y, z), _new(Quat, q))), a, b))
 
 
 def _rows(pl: Pipeline, d: _Drag, run: _Run, i0: int, i1: int, out: _Out) -> tuple[slice, Any]:

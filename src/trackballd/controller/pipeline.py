@@ -1047,9 +1047,9 @@ class Pipeline:
         through `feed` one by one.
         """
         cfg = self._config
-        if cfg.pivot is not None or cfg.mapping_for(batch.device_id).mode == "turntable":
-            # the vector code knows neither the pivot nor turntable angles: reading by
-            # reading, as fast as feed goes (inertia it knows: it samples the spans' poses)
+        if cfg.pivot is not None:
+            # the vector code turns about the target's origin: reading by reading, as fast
+            # as feed goes (inertia it knows: it samples the spans' poses)
             return _feed_each(self, batch)
         return run_batch(self, batch)
 
