@@ -198,7 +198,10 @@ def test_6dof_roll_does_not_roll_the_horizon():
     pl = Pipeline(config(EYE_TARGET))
     start = pl.poses()[EYE_TARGET]
     pl.feed(MultiAxis(0, 0, 0, 0, 350, 0, t_ns=1, device_id="puck"))  # HID ry: roll on screen
-    assert pl.poses()[EYE_TARGET] == start or invariants(pl, EYE_TARGET, (0, 1, 0))[0] < 1e-15
+    assert pl.poses()[EYE_TARGET] == start  # turntable has no roll: nothing turns
+    pl.feed(MultiAxis(0, 0, 0, 200, 350, 0, t_ns=2, device_id="puck"))  # pitch and roll
+    assert pl.poses()[EYE_TARGET] != start
+    assert invariants(pl, EYE_TARGET, (0, 1, 0))[0] < 1e-15
 
 
 def test_viewport_size_does_not_matter_for_the_invariants():
