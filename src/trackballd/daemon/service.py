@@ -28,13 +28,15 @@ from ..config import Config, DeviceEntry, diff_devices
 from ..controller import EYE_TARGET, Pipeline, Pose
 from ..devices.base import ReconnectingSource
 from ..devices.logfile import ControlRecord, LogWriter
-from ..devices.readings import DeviceStatus, Reading, RelativeMotion, Status
+from ..devices.readings import DeviceStatus, Reading, RelativeMotion, Status, Tick
 from ..devices.urls import open_url
 from ..errors import ConfigError, RecordingError, TrackballdError
+from ..geometry import RigTForm
 from ..record.configjson import pipeline_config_to_json
 from ..record.recorder import (
     config_control,
     mode_control,
+    nav_control,
     pose_record,
     reset_control,
     target_control,
@@ -140,6 +142,11 @@ class Daemon:
         self._latest: dict[int, Pose] = {}
         self._superseded: dict[int, int] = {}
         self.skipped_readings = 0
+        # Ticks: the pipeline's clock while something moves on its own (spin, snap, held puck)
+        self._tick_handle: asyncio.TimerHandle | None = None
+        self._state_key: tuple[Any, ...] | None = None
+        self._tick_seq = 0
+        self.ticks = 0
 
     # ----- lifecycle -----------------------------------------------------------
     async def run(self) -> int:
@@ -158,6 +165,9 @@ class Daemon:
                 except TrackballdError as e:
                     raise ConfigError(f"devices[{i}].url = {entry.url!r}: {e}") from None
             await self._start_outputs()
+            if self.server is not None:
+                self.server.scene_provider = self._scene_poses
+            self._publish_state()
             self._start_recording()
             for entry in self.config.devices:
                 self._start_device(entry)
@@ -284,6 +294,9 @@ class Daemon:
         log.info("recording to %s", path)
 
     async def _shutdown(self) -> None:
+        if self._tick_handle is not None:
+            self._tick_handle.cancel()
+            self._tick_handle = None
         for r in list(self.runners.values()):
             r.source.stop()
         for r in list(self.runners.values()):
@@ -386,6 +399,52 @@ class Daemon:
             self.osc.flush()  # one bundle per drain
         if self.recorder is not None:
             self._flush_recording()
+        self._publish_state()
+        self._schedule_tick()
+
+    def _scene_poses(self) -> list[RigTForm]:
+        """Every target's pose now, moved or not (the eye first): what a client that
+        connects gets in SCENE frames, so it draws the daemon's scene, not its defaults."""
+        poses = self.pipeline.poses()
+        return [poses[t] for t in range(len(poses))]
+
+    def _publish_state(self) -> None:
+        """Target, mode, pivot and spin to clients when one of them changed."""
+        if self.server is None:
+            return
+        pl = self.pipeline
+        spin = pl.spin
+        key = (
+            pl.target,
+            len(pl.config.objects) + 1,
+            pl.mode(),
+            pl.pivot,
+            0.0 if spin is None else spin.speed,
+            pl.animating,
+        )
+        if key == self._state_key:
+            return
+        self._state_key = key
+        self.server.publish_state(P.State(*key, t_ns=time.monotonic_ns()))
+
+    def _schedule_tick(self) -> None:
+        """Feed a Tick one output period from now while the pipeline animates (only then:
+        an idle daemon wakes for nothing). Ticks go through _process like readings, so they
+        are recorded and a replay reproduces a spin bit for bit."""
+        if self._tick_handle is not None or self._loop is None or not self.pipeline.animating:
+            return
+        period = 1.0 / self.config.controller.tick_hz
+        self._tick_handle = self._loop.call_later(period, self._on_tick)
+
+    def _on_tick(self) -> None:
+        self._tick_handle = None
+        if not self.pipeline.animating:
+            return
+        self._tick_seq += 1
+        self.ticks += 1
+        # queued behind what the devices delivered, so time never runs backwards in the log
+        self._queue.append([Tick(t_ns=time.monotonic_ns(), seq=self._tick_seq)])
+        self._drain()
 
     def _process(self, batch: list[Reading]) -> None:
         if not batch:
@@ -426,7 +485,7 @@ class Daemon:
                     server.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
                 if self.web is not None:
                     self.web.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
-            elif spnav is not None:
+            elif spnav is not None and not isinstance(r, Tick):
                 self._buttons_changed(r.device_id, r.buttons)
             try:
                 poses = feed(r)
@@ -536,17 +595,24 @@ class Daemon:
             if msg.eye is not None:
                 poses = pipeline.set_eye(msg.eye)
             ctl = viewport_control(now, vp, msg.eye)
-        else:  # the protocol layer only hands us the four kinds above
+        elif isinstance(msg, P.Navigate):
+            # "clear_pivot" on the wire is navigate("pivot", pivot=None) here
+            action = "pivot" if msg.action == "clear_pivot" else msg.action
+            poses = pipeline.navigate(action, view=msg.view, pivot=msg.pivot, t_ns=now)
+            ctl = nav_control(now, action, msg.view, msg.pivot)
+        else:  # the protocol layer only hands us the kinds above
             raise ValueError(f"unsupported control message {type(msg).__name__}")
         log.info("control: %s", ctl.op)
         if self.recorder is not None:
             self._record(ctl)
         for p in poses:
             self._publish(p)
+        self._publish_state()
         self._web_state()
         if self.osc is not None:
             self._osc_follow_target()
             self.osc.flush()
+        self._schedule_tick()
 
     # ----- reload and housekeeping ---------------------------------------------
     def _on_sighup(self) -> None:

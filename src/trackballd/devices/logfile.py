@@ -15,7 +15,9 @@ Every other line is one record, its kind in "k":
     {"k": "abs", "t", "s", "d", "x", "y", "x0", "x1", "y0", "y1", "p": pressure, "touch": bool, "b"}
     {"k": "6dof", "t", "s", "d", "v": [tx, ty, tz, rx, ry, rz], "b"}
     {"k": "status", "t", "s", "d", "status": "connected" | "stale" | "lost", "detail": str}
-    {"k": "ctl", "t", "op": "reset" | "target" | "mode" | "viewport" | "eye" | "config", ...}
+    {"k": "tick", "t", "s"}   (the daemon's clock while something moves on its own)
+    {"k": "ctl", "t", "op": "reset" | "target" | "mode" | "viewport" | "eye" | "config"
+                        | "nav", ...}
     {"k": "pose", "t", "s", "d", "target": int, "p": [x, y, z], "q": [w, x, y, z]}
 
 or a block of many records of one device (the compact form `LogWriter` writes
@@ -56,7 +58,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import LogFormatError, RecordingError
-from .readings import AbsolutePosition, DeviceStatus, MultiAxis, Reading, RelativeMotion, Status
+from .readings import (
+    AbsolutePosition,
+    DeviceStatus,
+    MultiAxis,
+    Reading,
+    RelativeMotion,
+    Status,
+    Tick,
+)
 
 FORMAT = "trackballd-log"
 VERSION = 1
@@ -80,6 +90,8 @@ class ControlRecord:
         eye       {"eye_t": [3], "eye_q": [4]}
         config    {"pipeline_config": {...}, "eye": pose, "objects": [pose...], "target": int}
                   (a reload: a new pipeline, current poses carried over; see docs)
+        nav       {"action": "snap" | "pivot" | "stop_spin" | "undo" | "redo",
+                   "view": str (snap), "pivot": [3] (pivot; absent: cleared)}
     """
 
     t_ns: int
@@ -180,8 +192,8 @@ class PoseBlock:
 Record = Reading | ControlRecord | PoseRecord
 Block = RelBlock | PoseBlock
 
-CONTROL_OPS = ("reset", "target", "mode", "viewport", "eye", "config")
-RECORD_KINDS = ("rel", "abs", "6dof", "status", "ctl", "pose", "rels", "poses")
+CONTROL_OPS = ("reset", "target", "mode", "viewport", "eye", "config", "nav")
+RECORD_KINDS = ("rel", "abs", "6dof", "status", "tick", "ctl", "pose", "rels", "poses")
 
 
 def header_line(meta: dict[str, Any] | None = None, created_ns: int | None = None) -> str:
@@ -251,6 +263,10 @@ def encode(rec: Record) -> str:
             "status": rec.status.value,
             "detail": rec.detail,
         }
+    elif isinstance(rec, Tick):
+        d = {"k": "tick", "t": rec.t_ns, "s": rec.seq}
+        if rec.device_id:
+            d["d"] = rec.device_id
     elif isinstance(rec, ControlRecord):
         clash = {"k", "t", "op"} & set(rec.args)
         if clash:
@@ -404,6 +420,12 @@ def _check_control(op: str, args: dict[str, Any]) -> None:
     elif op == "eye":
         _floats(args, "eye_t", 3)
         _floats(args, "eye_q", 4)
+    elif op == "nav":
+        _str(args, "action")
+        if "view" in args:
+            _str(args, "view")
+        if "pivot" in args:
+            _floats(args, "pivot", 3)
     elif op == "config" and not isinstance(args.get("pipeline_config"), dict):
         raise ValueError("a config control needs a 'pipeline_config' object")
 
@@ -483,6 +505,8 @@ def decode_line(line: str) -> Record | Block:
             seq=_int(d, "s", 0),
             device_id=_str(d, "d", ""),
         )
+    if k == "tick":
+        return Tick(t_ns=_int(d, "t"), seq=_int(d, "s", 0), device_id=_str(d, "d", ""))
     if k == "ctl":
         op = _str(d, "op")
         if op not in CONTROL_OPS:
