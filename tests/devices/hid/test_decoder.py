@@ -7,6 +7,8 @@ import struct
 import tomllib
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from trackballd.devices.hid.decoder import HidDecoder, coalesce
 from trackballd.devices.hid.descriptor import ReportDescriptor
@@ -355,3 +357,60 @@ def test_vendor_side_channel_beside_a_decodable_collection_is_ignored():
     cls = HidDecoder(ReportDescriptor.from_bytes(touch)).classification
     assert cls.kind == "absolute"
     assert [a.kind for a in cls.applications] == ["absolute", "none"]
+
+
+def _coalesce_model(readings, sum_multiaxis):
+    """The rule as docs/devices.md states it, one pair at a time (slow and plain)."""
+    from dataclasses import replace as _replace
+
+    out = []
+    for r in readings:
+        last = out[-1] if out else None
+        if last is None or type(last) is not type(r) or last.buttons != r.buttons:
+            out.append(r)
+        elif isinstance(r, RelativeMotion):
+            out[-1] = _replace(
+                r,
+                dx=last.dx + r.dx,
+                dy=last.dy + r.dy,
+                wheel=last.wheel + r.wheel,
+                hwheel=last.hwheel + r.hwheel,
+            )
+        elif isinstance(r, AbsolutePosition):
+            keys = ("touching", "x_min", "x_max", "y_min", "y_max")
+            same = all(getattr(last, k) == getattr(r, k) for k in keys)
+            out[-1:] = [r] if same else [last, r]
+        elif sum_multiaxis:
+            out[-1] = _replace(
+                r,
+                **{
+                    a: getattr(last, a) + getattr(r, a)
+                    for a in ("tx", "ty", "tz", "rx", "ry", "rz")
+                },
+            )
+        else:
+            out[-1] = r
+    return out
+
+
+_small = st.integers(-3, 3)
+_btn = st.sampled_from([0, 0, 1])
+_readings = st.lists(
+    st.one_of(
+        st.builds(RelativeMotion, _small, _small, _small, _small, _btn, t_ns=st.integers(0, 9)),
+        st.builds(
+            AbsolutePosition, _small, _small, st.just(0), st.sampled_from([5, 6]), st.just(0),
+            st.just(5), st.just(0.5), st.booleans(), _btn,
+        ),
+        st.builds(MultiAxis, _small, _small, _small, _small, _small, _small, _btn),
+    ),
+    max_size=12,
+)  # fmt: skip
+
+
+@given(_readings, st.booleans())
+def test_coalesce_follows_the_pairwise_rule(readings, sum_multiaxis) -> None:
+    """The fast coalesce (runs summed in locals) gives what the pairwise rule gives."""
+    assert coalesce(readings, sum_multiaxis=sum_multiaxis) == _coalesce_model(
+        readings, sum_multiaxis
+    )

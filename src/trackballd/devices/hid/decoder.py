@@ -346,6 +346,9 @@ class HidDecoder:
         self.padded = 0
         self.ignored = 0  # reports of no pointer application
         self._state: dict[int, _AppState] = {}
+        # Looked up on every report, so not recomputed from the descriptor each time.
+        self._numbered = descriptor.numbered
+        self._inputs = descriptor.input_reports
         app_kinds, apps = self._classify()
         self._plans: dict[int, list[_Plan]] = {}
         for rid in descriptor.input_reports:
@@ -542,7 +545,14 @@ class HidDecoder:
 
         Raises `ReportError` for an empty report, an undeclared report ID, or (with
         `pad_short=False`) a report shorter than its layout."""
-        report, payload = self.descriptor.split(bytes(data))
+        data = bytes(data)
+        report = (
+            (self._inputs.get(data[0]) if self._numbered else self._inputs.get(0)) if data else None
+        )
+        if report is None:  # empty or undeclared: split() raises the documented error
+            report, payload = self.descriptor.split(data)
+        else:
+            payload = data[1:] if self._numbered else data
         if len(payload) < report.byte_size:
             payload = report.check(payload, pad=self.pad_short)
             self.padded += 1
@@ -683,20 +693,41 @@ def coalesce(readings: Sequence[Motion], *, sum_multiaxis: bool = False) -> list
     merged away. The merged reading has the newest `t_ns` and `seq`.
     """
     out: list[Motion] = []
+    # A run of relative readings is summed in locals and built once at its end: a
+    # replace() per reading costs more than decoding it.
+    run: RelativeMotion | None = None  # the newest reading of the open relative run
+    sums = [0, 0, 0, 0]
+    merged = 0
+
+    def close_run() -> None:
+        nonlocal run, merged
+        if run is not None:
+            if merged:
+                dx, dy, w, hw = sums
+                out.append(replace(run, dx=dx, dy=dy, wheel=w, hwheel=hw))
+            else:
+                out.append(run)
+            run, merged = None, 0
+
     for r in readings:
+        if type(r) is RelativeMotion:
+            if run is not None and run.buttons == r.buttons:
+                sums[0] += r.dx
+                sums[1] += r.dy
+                sums[2] += r.wheel
+                sums[3] += r.hwheel
+                run = r
+                merged += 1
+                continue
+            close_run()
+            run, sums = r, [r.dx, r.dy, r.wheel, r.hwheel]
+            continue
+        close_run()
         last = out[-1] if out else None
         if last is None or type(last) is not type(r) or last.buttons != r.buttons:
             out.append(r)
             continue
-        if isinstance(r, RelativeMotion) and isinstance(last, RelativeMotion):
-            out[-1] = replace(
-                r,
-                dx=last.dx + r.dx,
-                dy=last.dy + r.dy,
-                wheel=last.wheel + r.wheel,
-                hwheel=last.hwheel + r.hwheel,
-            )
-        elif isinstance(r, AbsolutePosition) and isinstance(last, AbsolutePosition):
+        if isinstance(r, AbsolutePosition) and isinstance(last, AbsolutePosition):
             same = (last.touching, last.x_min, last.x_max, last.y_min, last.y_max) == (
                 r.touching,
                 r.x_min,
@@ -723,4 +754,5 @@ def coalesce(readings: Sequence[Motion], *, sum_multiaxis: bool = False) -> list
                 out[-1] = r
         else:
             out.append(r)
+    close_run()
     return out
