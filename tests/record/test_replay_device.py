@@ -10,7 +10,7 @@ from trackballd.devices.readings import DeviceStatus, RelativeMotion, Status
 from trackballd.devices.replay import Pacer, ReplayDevice, device_from_url, parse_speed
 from trackballd.devices.simulated import VirtualClock
 from trackballd.devices.urls import open_url, parse_device_url
-from trackballd.errors import DeviceError
+from trackballd.errors import DeviceError, UnsupportedDevice
 
 from .helpers import HID_RECORDINGS
 
@@ -144,9 +144,23 @@ def test_bad_urls_and_files(tmp_path) -> None:
         open_url("replay:///x.jsonl?sped=2")
     with pytest.raises(DeviceError, match="speed"):
         open_url("replay:///x.jsonl?speed=-1")
+    # A missing file is an error when the URL is opened (a daemon refuses it at start),
+    # not a device to wait for.
     with pytest.raises(DeviceError, match="no such file"):
-        open_url(f"replay://{tmp_path}/missing.jsonl").open()
-    assert isinstance(open_url(f"replay://{tmp_path}/a.jsonl"), ReplayDevice)
+        open_url(f"replay://{tmp_path}/missing.jsonl")
+    with pytest.raises(DeviceError, match=r"relative to /"):
+        open_url("replay://surely-missing-here.jsonl")
+    path = _log(tmp_path, [0, 10])
+    assert isinstance(open_url(f"replay://{path}"), ReplayDevice)
+
+
+def test_unknown_source_device_is_refused_not_replayed_as_nothing(tmp_path) -> None:
+    path = tmp_path / "two.jsonl"
+    with LogWriter(path, {"devices": [{"id": "m", "url": "sim://demo"}, {"id": "n"}]}) as w:
+        w.append(RelativeMotion(1, 1, t_ns=T0, seq=1, device_id="m"))
+    dev = _dev(path, VirtualClock(T0), "?device=nosuch")
+    with pytest.raises(UnsupportedDevice, match="has no device 'nosuch'; it holds"):
+        dev.open()
     assert parse_speed("max") is None and parse_speed("2.5") == 2.5
 
 

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ..errors import DescriptorError, DeviceError, LogFormatError, ReportError
+from ..errors import DescriptorError, DeviceError, LogFormatError, ReportError, UnsupportedDevice
 from .base import Clock, SystemClock
 from .hidrecorder import HidRecording, HidRecordingDevice, parse_hid_recording
 from .logfile import (
@@ -498,6 +498,13 @@ class ReplayDevice:
         if not os.path.exists(self.path):
             raise DeviceError(f"replay: no such file {self.path!r}")
         rec = open_recording(self.path, skip_bad=self.skip_bad)
+        known = [d.device_id for d in rec.devices]
+        if self.source_device is not None and known and self.source_device not in known:
+            # Retrying cannot help: the recording holds no such device (0 readings forever).
+            raise UnsupportedDevice(
+                f"replay: {Path(self.path).name} has no device {self.source_device!r}; "
+                f"it holds {', '.join(known)}"
+            )
         kinds = [d.kind for d in rec.devices if d.kind != "unknown"]
         if self.source_device is not None:
             kinds = [
@@ -655,6 +662,12 @@ def device_from_url(
         raise DeviceError(
             f"replay option max_pause_ms={opts['max_pause_ms']!r} is not a number"
         ) from None
+    if not os.path.exists(path):
+        # An error now, not a device to wait for: a recording does not get plugged in.
+        raise DeviceError(
+            f"replay: no such file {path!r}"
+            + ("" if os.path.isabs(path) else f" (relative to {os.getcwd()})")
+        )
     return ReplayDevice(
         path,
         device_id,
