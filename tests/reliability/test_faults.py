@@ -12,10 +12,13 @@ from __future__ import annotations
 import contextlib
 import itertools
 import math
+import os
 import resource
 import signal
 import socket
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -521,12 +524,17 @@ def test_disk_full_while_recording(daemon: DaemonFactory) -> None:
     )
 
 
-def test_recording_to_a_full_device(daemon: DaemonFactory) -> None:
-    """`--record /dev/full`: every write fails with ENOSPC from the start."""
-    d = daemon(SIM, "--record", "/dev/full")
-    line = d.wait_log("/dev/full")
-    assert "No space left on device" in "".join(d.log_lines), line
-    with RawClient(str(d.socket)) as c:
-        c.wait_poses(200)
-    assert d.proc.poll() is None and tracebacks(d) == []
+def test_recording_to_a_full_device(short_dir: Path) -> None:
+    """`--record /dev/full`: every write fails with ENOSPC from the start, so the daemon
+    refuses to start (asked to record, it must not run without the recording)."""
+    env = dict(os.environ, HOME=str(short_dir), XDG_CONFIG_HOME=str(short_dir / "xdg"))
+    sock = short_dir / "tb.sock"
+    r = subprocess.run(
+        [sys.executable, "-m", "trackballd", "run", "--device", "sim://demo",
+         "--socket", str(sock), "--record", "/dev/full"],
+        capture_output=True, text=True, env=env, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert "/dev/full" in r.stderr and "No space left on device" in r.stderr
+    assert "Traceback" not in r.stderr and not sock.exists()
     record_result("disk full from the start (/dev/full)", faults=1)

@@ -46,7 +46,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--socket", metavar="PATH", help="Unix socket for the pose stream")
     p.add_argument("--tcp", metavar="HOST:PORT", help="also serve the stream on TCP (loopback)")
-    p.add_argument("--record", metavar="FILE", help="record readings, controls and poses to FILE")
+    p.add_argument(
+        "--record",
+        metavar="FILE",
+        help="record readings, controls and poses to FILE (strftime %%Y%%m%%d-%%H%%M%%S "
+        "placeholders give each run its own file); an existing file is kept: the daemon "
+        "refuses to start unless --overwrite",
+    )
+    p.add_argument("--overwrite", action="store_true", help="let --record replace an existing file")
     p.add_argument(
         "--opentrack",
         metavar="[HOST:]PORT",
@@ -60,6 +67,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     flags: dict[str, Any] = {
         "daemon.socket": args.socket,
         "daemon.record": args.record,
+        "daemon.record_overwrite": True if args.overwrite else None,
         "outputs.stream.tcp": args.tcp,
     }
     if args.device:

@@ -48,7 +48,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="DEVICE_URL",
         help=f"hid://, serial://, sim:// or replay:// URL (default {DEFAULT_RECORD_URL})",
     )
-    r.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write")
+    r.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="FILE",
+        help="file to write (strftime %%Y%%m%%d-%%H%%M%%S placeholders are filled in); "
+        "an existing file is not replaced unless --overwrite",
+    )
+    r.add_argument("--overwrite", action="store_true", help="replace FILE if it exists")
     r.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     r.add_argument(
         "--format",
@@ -152,6 +160,9 @@ def run_record(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration {args.duration}: must be > 0 seconds")
+    from ..record.recorder import recording_path
+
+    output = recording_path(args.output, overwrite=args.overwrite)
     cfg = _load_config(args.config)
     url = args.device
     device_id = args.id
@@ -166,7 +177,7 @@ def run_record(args: argparse.Namespace) -> int:
 
     cap = Capture(
         url,
-        args.output,
+        output,
         args.format,
         device_id=device_id,
         pipeline_config=pipeline_config,
@@ -183,7 +194,7 @@ def run_record(args: argparse.Namespace) -> int:
         else:
             print(line, file=sys.stderr, flush=True)
 
-    print(f"recording {url} ({cap.format}) to {args.output}; Ctrl-C stops", file=sys.stderr)
+    print(f"recording {url} ({cap.format}) to {output}; Ctrl-C stops", file=sys.stderr)
     with _stop_on_signals(cap.stop):
         st = cap.run(
             args.duration,

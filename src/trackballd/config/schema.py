@@ -127,7 +127,9 @@ class DaemonSection(_Model):
 
     socket: PathValue = Field(default_factory=default_socket_path)
     log_level: LogLevel = "info"
-    record: PathValue | None = None  # append every reading and pose to this log
+    record: PathValue | None = None  # every reading, control and pose to this log
+    # An existing non-empty `record` file is refused at start unless this is true.
+    record_overwrite: bool = False
     stale_after_ms: Annotated[int, Field(ge=1, le=3_600_000)] = 1000
     # Readings closer together than this are handed to the pipeline in one batch
     # (0 = every read at once): bounds the loop's wakeups for 8 kHz devices.

@@ -36,6 +36,7 @@ from ..record.recorder import (
     config_control,
     mode_control,
     pose_record,
+    recording_path,
     reset_control,
     target_control,
     viewport_control,
@@ -140,8 +141,10 @@ class Daemon:
                     open_url(entry.url, device_id=entry.device_id)
                 except TrackballdError as e:
                     raise ConfigError(f"devices[{i}].url = {entry.url!r}: {e}") from None
-            await self._start_outputs()
+            # Before anything listens: a run that was asked to record and cannot is
+            # refused, not run without its recording.
             self._start_recording()
+            await self._start_outputs()
             for entry in self.config.devices:
                 self._start_device(entry)
             log.info(
@@ -198,18 +201,16 @@ class Daemon:
             log.info("spacenavd-compatible output on %s", s.socket)
 
     def _start_recording(self) -> None:
-        path = self.config.daemon.record
-        if path is None:
+        d = self.config.daemon
+        if d.record is None:
             return
-        try:
-            # 20 ms, not the 100 ms the guarantee allows: a loaded machine may starve the
-            # loop for a while after a pose went out, and that time is lost on kill -9 too.
-            self.recorder = LogWriter(
-                path, config_meta(self.config, self.pipeline), flush_interval_ns=RECORD_FLUSH_NS
-            )
-        except RecordingError as e:
-            log.error("%s; running without recording", e)
-            return
+        path = recording_path(d.record, overwrite=d.record_overwrite)
+        # 20 ms, not the 100 ms the guarantee allows: a loaded machine may starve the
+        # loop for a while after a pose went out, and that time is lost on kill -9 too.
+        # A RecordingError here ends the start-up (exit 2).
+        self.recorder = LogWriter(
+            path, config_meta(self.config, self.pipeline), flush_interval_ns=RECORD_FLUSH_NS
+        )
         log.info("recording to %s", path)
 
     async def _shutdown(self) -> None:

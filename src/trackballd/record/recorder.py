@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import os
+import stat
 import time
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
@@ -30,6 +31,35 @@ from ..geometry import Quat, RigTForm
 from .configjson import pipeline_config_from_json, pipeline_config_to_json
 
 log = logging.getLogger(__name__)
+
+
+def recording_path(
+    path: str | os.PathLike[str],
+    *,
+    overwrite: bool = False,
+    now: Callable[[], float] = time.time,
+) -> str:
+    """The file a recording goes to: `%Y%m%d-%H%M%S` (strftime) placeholders filled in
+    with the local time, so that every run (a systemd restart too) gets its own file.
+
+    An existing non-empty regular file is refused (`RecordingError`) unless
+    `overwrite`: a recording is work that a restart must not wipe.
+    """
+    p = os.fspath(path)
+    if "%" in p:
+        p = time.strftime(p, time.localtime(now()))
+    if not overwrite:
+        try:
+            st = os.stat(p)
+        except OSError:
+            return p  # missing (or unreachable: opening it says why)
+        if stat.S_ISREG(st.st_mode) and st.st_size > 0:
+            raise RecordingError(
+                f"recording {p} already exists ({st.st_size} bytes); not overwriting it. "
+                "Choose another file, put a date in the name (%Y%m%d-%H%M%S), "
+                "or pass --overwrite"
+            )
+    return p
 
 
 def device_meta(info: DeviceInfo) -> dict[str, Any]:
@@ -349,6 +379,7 @@ __all__ = [
     "mode_control",
     "pose_record",
     "record_meta",
+    "recording_path",
     "reset_control",
     "target_control",
     "viewport_control",
