@@ -97,5 +97,7 @@ def run(args: argparse.Namespace) -> int:
         logging.getLogger().setLevel(level)
     for src in config.sources:
         log.info("configuration: %s", src)
-    daemon = Daemon(config, reload=lambda: load(args))
+    daemon = Daemon(
+        config, reload=lambda: load(args), follow_log_level=not args.verbose and not args.quiet
+    )
     return asyncio.run(daemon.run())

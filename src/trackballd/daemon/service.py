@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config import Config, DeviceEntry, diff_devices
+from ..config import Config, DeviceEntry, OpentrackOutput, SpnavOutput, diff_devices
 from ..controller import EYE_TARGET, Pipeline, Pose
 from ..devices.base import ReconnectingSource
 from ..devices.logfile import ControlRecord, LogWriter
@@ -97,18 +97,47 @@ def config_meta(config: Config, pipeline: Pipeline) -> dict[str, Any]:
     }
 
 
+def reload_notes(old: Config, new: Config) -> list[str]:
+    """What a reload from `old` to `new` cannot apply live, one line per key.
+
+    Applied live: `[[devices]]`, profiles, the scene, `daemon.log_level`,
+    `daemon.stale_after_ms`, `[outputs.opentrack]`, `[outputs.spnav]`."""
+    notes = []
+    for key in ("socket", "record", "record_overwrite"):
+        if getattr(old.daemon, key) != getattr(new.daemon, key):
+            notes.append(f"daemon.{key}: changed; takes effect at the next restart")
+    if old.daemon.coalesce_us != new.daemon.coalesce_us:
+        notes.append(
+            "daemon.coalesce_us: changed; applies to devices opened from now on "
+            "(the others at the next restart)"
+        )
+    for key in ("tcp", "token"):
+        if getattr(old.outputs.stream, key) != getattr(new.outputs.stream, key):
+            notes.append(f"outputs.stream.{key}: changed; takes effect at the next restart")
+    return notes
+
+
 class Daemon:
     """`trackballd run`. Build with a loaded `Config`; `await run()` until stopped.
 
     `reload` is called on SIGHUP and returns the new `Config` (raising
-    `ConfigError` keeps the running one).
+    `ConfigError` keeps the running one). With `follow_log_level` a reload applies
+    `daemon.log_level` to the root logger.
     """
 
-    def __init__(self, config: Config, *, reload: Callable[[], Config] | None = None) -> None:
+    def __init__(
+        self,
+        config: Config,
+        *,
+        reload: Callable[[], Config] | None = None,
+        follow_log_level: bool = True,
+    ) -> None:
         if not config.devices:
             config = config.model_copy(update={"devices": [DeviceEntry(url=DEFAULT_DEVICE)]})
         self.config = config
         self._reload = reload
+        self._reloading: asyncio.Task[None] | None = None
+        self._follow_log_level = follow_log_level  # False: -v/-q set the level
         self.pipeline = Pipeline(config.pipeline_config())
         self.server: PoseServer | None = None
         self.opentrack: OpenTrackOutput | None = None
@@ -181,24 +210,30 @@ class Daemon:
         )
         await self.server.start()
         if out.opentrack.enabled:
-            o = out.opentrack
-            self.opentrack = OpenTrackOutput(
-                o.host,
-                o.port,
-                target=self.pipeline.target if self.pipeline.target != EYE_TARGET else 1,
-                cm_per_unit=o.cm_per_unit,
-                max_rate_hz=o.max_rate_hz,
-            )
-            log.info("opentrack output to %s:%d", o.host, o.port)
+            self.opentrack = self._make_opentrack(out.opentrack, self.pipeline)
         if out.spnav.enabled:
-            from ..stream.spnav import SpnavServer
+            self.spnav = await self._make_spnav(out.spnav)
 
-            s = out.spnav
-            self.spnav = SpnavServer(
-                os.fspath(s.socket), rate_hz=s.rate_hz, sensitivity=s.sensitivity
-            )
-            await self.spnav.start()
-            log.info("spacenavd-compatible output on %s", s.socket)
+    @staticmethod
+    def _make_opentrack(o: OpentrackOutput, pipeline: Pipeline) -> OpenTrackOutput:
+        ot = OpenTrackOutput(
+            o.host,
+            o.port,
+            target=pipeline.target if pipeline.target != EYE_TARGET else 1,
+            cm_per_unit=o.cm_per_unit,
+            max_rate_hz=o.max_rate_hz,
+        )
+        log.info("opentrack output to %s:%d", o.host, o.port)
+        return ot
+
+    @staticmethod
+    async def _make_spnav(s: SpnavOutput) -> Any:
+        from ..stream.spnav import SpnavServer
+
+        server = SpnavServer(os.fspath(s.socket), rate_hz=s.rate_hz, sensitivity=s.sensitivity)
+        await server.start()
+        log.info("spacenavd-compatible output on %s", s.socket)
+        return server
 
     def _start_recording(self) -> None:
         d = self.config.daemon
@@ -214,6 +249,8 @@ class Daemon:
         log.info("recording to %s", path)
 
     async def _shutdown(self) -> None:
+        if self._reloading is not None and not self._reloading.done():
+            await self._reloading  # a reload half applied would leave outputs open
         for r in list(self.runners.values()):
             r.source.stop()
         for r in list(self.runners.values()):
@@ -457,18 +494,89 @@ class Daemon:
         if self._reload is None:
             log.info("SIGHUP: no configuration source to reload")
             return
+        assert self._loop is not None
+        if self._reloading is not None and not self._reloading.done():
+            log.warning("SIGHUP: a reload is still in progress; this one is ignored")
+            return
+        self._reloading = self._loop.create_task(self._reload_config())
+
+    async def _reload_config(self) -> None:
+        """SIGHUP, all or nothing: the new configuration is checked whole (the file, every
+        device URL, the pipeline, the outputs to start) before anything running is touched;
+        on any error the running configuration stays, and the log says why."""
+        assert self._reload is not None
         try:
             new = self._reload()
-        except ConfigError as e:
+            if not new.devices:
+                new = new.model_copy(update={"devices": [DeviceEntry(url=DEFAULT_DEVICE)]})
+            for i, entry in enumerate(new.devices):
+                try:
+                    open_url(entry.url, device_id=entry.device_id)
+                except TrackballdError as e:
+                    raise ConfigError(f"devices[{i}].url = {entry.url!r}: {e}") from None
+            pipeline = Pipeline(new.pipeline_config())
+        except (TrackballdError, ValueError) as e:
             log.error("SIGHUP: configuration not reloaded, keeping the running one: %s", e)
             return
-        if not new.devices:
-            new = new.model_copy(update={"devices": [DeviceEntry(url=DEFAULT_DEVICE)]})
+        old_cfg = self.config
+        notes = reload_notes(old_cfg, new)
+        # Outputs to (re)start are started before the switch, so that one that cannot
+        # start (a socket in use) leaves everything as it was.
+        o_old, o_new = old_cfg.outputs, new.outputs
+        opentrack_changed = o_old.opentrack != o_new.opentrack
+        spnav_changed = o_old.spnav != o_new.spnav
+        new_spnav: Any = None
+        try:
+            if spnav_changed and o_new.spnav.enabled:
+                if self.spnav is not None and o_old.spnav.socket == o_new.spnav.socket:
+                    await self.spnav.close()  # the same path: the old one must let go first
+                    self.spnav = None
+                new_spnav = await self._make_spnav(o_new.spnav)
+            new_opentrack = (
+                self._make_opentrack(o_new.opentrack, pipeline)
+                if opentrack_changed and o_new.opentrack.enabled
+                else None
+            )
+        except (TrackballdError, OSError, ValueError) as e:
+            if new_spnav is not None:
+                await new_spnav.close()
+            log.error(
+                "SIGHUP: configuration not reloaded, keeping the running one: "
+                "cannot start an output: %s",
+                e,
+            )
+            return
+        self._switch(new, pipeline)
+        if opentrack_changed:
+            if self.opentrack is not None:
+                self.opentrack.close()
+            self.opentrack = new_opentrack
+            log.info(
+                "SIGHUP: outputs.opentrack: %s",
+                "started" if new_opentrack is not None else "stopped",
+            )
+        if spnav_changed:
+            if self.spnav is not None:
+                await self.spnav.close()
+            self.spnav = new_spnav
+            self._buttons.clear()
+            log.info("SIGHUP: outputs.spnav: %s", "started" if new_spnav is not None else "stopped")
+        if old_cfg.daemon.log_level != new.daemon.log_level:
+            if self._follow_log_level:
+                logging.getLogger().setLevel(new.daemon.log_level.upper())
+                log.info("SIGHUP: daemon.log_level: now %s", new.daemon.log_level)
+            else:
+                log.info("SIGHUP: daemon.log_level: not applied (-v/-q on the command line wins)")
+        for note in notes:
+            log.warning("SIGHUP: %s", note)
+
+    def _switch(self, new: Config, pipeline: Pipeline) -> None:
+        """Commit a checked configuration: the new pipeline (carrying the scene over) and
+        the device changes."""
         diff = diff_devices(self.config, new)
         # The scene goes on from where it is; only the mappings and home poses change.
         old = self.pipeline
         poses = old.poses()
-        pipeline = Pipeline(new.pipeline_config())
         n = len(pipeline.config.objects)
         carried = n == len(old.config.objects)
         selected = carried and old.target <= n
@@ -502,7 +610,7 @@ class Daemon:
             log.info("SIGHUP: opening %s (%s)", dev_id, entry.url)
             try:
                 self._start_device(entry)
-            except TrackballdError as e:
+            except TrackballdError as e:  # checked above; a race with the filesystem
                 log.error("SIGHUP: %s: %s", dev_id, e)
         log.info(
             "SIGHUP: reloaded (%d added, %d removed, %d changed, %d unchanged)",
@@ -513,9 +621,9 @@ class Daemon:
         )
 
     async def _housekeeping(self) -> None:
-        stale_ns = self.config.daemon.stale_after_ms * 1_000_000
         while True:
             await asyncio.sleep(RECORD_FLUSH_NS / 1e9)
+            stale_ns = self.config.daemon.stale_after_ms * 1_000_000  # a reload may change it
             if self.recorder is not None:
                 self._flush_recording()
             now = time.monotonic_ns()
