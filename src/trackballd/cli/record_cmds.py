@@ -134,10 +134,13 @@ def _load_config(path: str | None) -> Any:
 
 
 @contextmanager
-def _stop_on_signals(stop: Callable[[], None]) -> Iterator[None]:
-    """SIGTERM and SIGINT end the loop cleanly (the file is flushed and closed)."""
+def _stop_on_signals(stop: Callable[[], None]) -> Iterator[list[int]]:
+    """SIGTERM and SIGINT end the loop cleanly (the file is flushed and closed); the
+    list yielded holds the signals that came."""
+    got: list[int] = []
 
-    def handler(_sig: int, _frame: Any) -> None:
+    def handler(sig: int, _frame: Any) -> None:
+        got.append(sig)
         stop()
 
     old = {}
@@ -145,7 +148,7 @@ def _stop_on_signals(stop: Callable[[], None]) -> Iterator[None]:
         with suppress(ValueError):  # not the main thread (main() called from a thread)
             old[sig] = signal.signal(sig, handler)
     try:
-        yield
+        yield got
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
@@ -308,11 +311,11 @@ def run_replay(args: argparse.Namespace) -> int:
     if speed is None and not args.no_progress and sys.stderr.isatty():
         progress = _Progress(sys.stderr, Path(args.log).name)
     rp = Replayer(rec, config, engine=args.engine, recorded=recorded, progress=progress)
-    stopped: list[bool] = []
+    stopped: list[int] = []
     try:
-        with _stop_on_signals(lambda: stopped.append(True)):
+        with _stop_on_signals(lambda: None) as stopped:
             if speed is None:
-                st = rp.run_offline(sink)
+                st = rp.run_offline(sink, should_stop=lambda: bool(stopped))
             else:
                 mp = round(args.max_pause_ms * 1e6) if args.max_pause_ms > 0 else None
                 st = rp.run_paced(
@@ -328,9 +331,12 @@ def run_replay(args: argparse.Namespace) -> int:
     path_note = ""
     if speed is None:
         path_note = f" (batch path {st.batched}, feed {st.fed})"
+    interrupted = ""
+    if stopped:
+        interrupted = f"interrupted by {signal.Signals(stopped[0]).name}: "
     print(
-        f"replayed {st.readings} readings and {st.controls} control(s) -> {st.poses} poses"
-        f"{where} in {st.elapsed_s:.2f} s{path_note}; config from {source}",
+        f"{interrupted}replayed {st.readings} readings and {st.controls} control(s) -> "
+        f"{st.poses} poses{where} in {st.elapsed_s:.2f} s{path_note}; config from {source}",
         file=err,
     )
     if st.skipped:
@@ -349,6 +355,10 @@ def run_replay(args: argparse.Namespace) -> int:
         )
     if st.feed_errors:
         print(f"{st.feed_errors} reading(s) rejected by the pipeline were skipped", file=err)
+    if stopped:
+        # The shell's convention (128 + the signal): a script sees the replay did not
+        # finish (and a --check of half the poses would only mislead).
+        return 128 + stopped[0]
     if recorded is not None and replayed is not None:
         n, _i, what = compare_poses(replayed.columns, recorded)
         if st.recorded_poses == 0:

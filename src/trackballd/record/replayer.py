@@ -440,8 +440,11 @@ class Replayer:
             sink.add_poses(out)
 
     # -- offline --------------------------------------------------------------------
-    def run_offline(self, sink: PoseSink) -> ReplayStats:
-        """Every record as fast as possible; poses to `sink` (closed by the caller)."""
+    def run_offline(
+        self, sink: PoseSink, *, should_stop: Callable[[], bool] = lambda: False
+    ) -> ReplayStats:
+        """Every record as fast as possible; poses to `sink` (closed by the caller).
+        `should_stop` is asked every 256 records (Ctrl-C ends the replay early)."""
         st = self.stats
         t0 = time.perf_counter()
         rec = self.recording
@@ -504,8 +507,11 @@ class Replayer:
                     sink.add_poses(poses)
             if run_n >= self.max_run:
                 flush()
-            if progress is not None and k & 255 == 0:
-                progress(rec.fraction(), st.readings + run_n)
+            if k & 255 == 0:
+                if progress is not None:
+                    progress(rec.fraction(), st.readings + run_n)
+                if should_stop():
+                    break
         flush()
         st.skipped = list(rec.stats.skipped)
         st.bad_reports = rec.stats.bad_reports
