@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import Config, load_config, overrides_from_dotted
+from .options import host_port
 
 log = logging.getLogger("trackballd")
 
@@ -73,11 +74,12 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     if args.device:
         flags["devices"] = [{"url": u} for u in args.device]
     if args.opentrack:
-        host, _, port = args.opentrack.rpartition(":")
         flags["outputs.opentrack.enabled"] = True
+        spec = args.opentrack if ":" in args.opentrack else f":{args.opentrack}"
+        host, port = host_port(spec, "--opentrack", default_host="")
         if host:
             flags["outputs.opentrack.host"] = host
-        flags["outputs.opentrack.port"] = int(port) if port.isdigit() else port
+        flags["outputs.opentrack.port"] = port
     if args.spnav_socket:
         flags["outputs.spnav.enabled"] = True
         flags["outputs.spnav.socket"] = args.spnav_socket

@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-from pathlib import Path
 
 from ..controller import Pose
 from ..errors import ProtocolError, TrackballdError
 from ..stream.client import PoseClient
 from ..stream.jsonfmt import pose_to_json
-from ..stream.paths import parse_hostport
+from .options import TOKEN_ENV, add_token_options, read_token, tcp_arg
 
-TOKEN_ENV = "TRACKBALLD_TOKEN"
+__all__ = ["TOKEN_ENV", "register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,12 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument(
         "--socket", metavar="PATH", help="Unix socket (default $XDG_RUNTIME_DIR/trackballd.sock)"
     )
-    where.add_argument("--tcp", metavar="HOST:PORT", help="connect over TCP instead")
-    p.add_argument(
-        "--token-file",
-        metavar="FILE",
-        help=f"file holding the TCP token (default: ${TOKEN_ENV}, if set)",
-    )
+    where.add_argument("--tcp", metavar="HOST:PORT", type=tcp_arg, help="connect over TCP instead")
+    add_token_options(p)
     p.add_argument("--count", type=int, metavar="N", help="exit after N poses")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
     p.add_argument(
@@ -46,15 +40,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="seconds to wait for the daemon at start (default 5)",
     )
     p.set_defaults(func=run)
-
-
-def _token(args: argparse.Namespace) -> str | None:
-    if args.token_file:
-        try:
-            return Path(args.token_file).read_text(encoding="utf-8").strip()
-        except OSError as e:
-            raise TrackballdError(f"cannot read token file {args.token_file}: {e}") from e
-    return os.environ.get(TOKEN_ENV) or None
 
 
 def _human(p: Pose) -> str:
@@ -68,13 +53,7 @@ def _human(p: Pose) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.count is not None and args.count < 0:
         raise TrackballdError("--count must be >= 0")
-    tcp = None
-    if args.tcp:
-        try:
-            tcp = parse_hostport(args.tcp)
-        except ValueError as e:
-            raise TrackballdError(f"--tcp: {e}") from e
-    client = PoseClient(args.socket, tcp=tcp, token=_token(args), reconnect=True)
+    client = PoseClient(args.socket, tcp=args.tcp, token=read_token(args), reconnect=True)
     fmt = pose_to_json if args.json else _human
     out = sys.stdout
     shown: dict[str, str] = {}

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, LogFormatError, TrackballdError
+from .options import add_token_options, read_token, tcp_arg
 
 log = logging.getLogger(__name__)
 
@@ -45,19 +46,6 @@ def parse_fps(text: str) -> float:
     return v
 
 
-def parse_tcp(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    try:
-        if not sep:
-            raise ValueError
-        p = int(port)
-        if not 0 < p < 65536:
-            raise ValueError
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--tcp must be HOST:PORT, got {text!r}") from None
-    return (host or "127.0.0.1", p)
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     v = sub.add_parser(
         "view",
@@ -72,8 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument(
         "--socket", metavar="PATH", help="daemon's Unix socket (default: its standard path)"
     )
-    v.add_argument("--tcp", metavar="HOST:PORT", type=parse_tcp, help="connect over loopback TCP")
-    v.add_argument("--token", help="TCP auth token (default: from the environment / token file)")
+    v.add_argument("--tcp", metavar="HOST:PORT", type=tcp_arg, help="connect over TCP")
+    add_token_options(v, allow_inline=True)
     v.add_argument(
         "--model", metavar="FILE", type=Path, help="OBJ/STL/PLY/GLB model instead of the cube"
     )
@@ -162,7 +150,7 @@ def _stream_source(args: argparse.Namespace) -> object:
     client = PoseClient(
         args.socket,
         tcp=args.tcp,
-        token=args.token,
+        token=read_token(args),
         reconnect=True,
         max_rate_hz=max(1, round(args.fps)) if args.fps else 0,
     )
