@@ -259,3 +259,27 @@ def test_missing_port_is_a_device_error_with_a_hint(tmp_path: Path) -> None:
     with pytest.raises(DeviceError, match="not open"):
         dev.read(0.01)
     dev.close()  # idempotent, never raises
+
+
+@pytest.mark.parametrize("protocol", ["text", "sun"])
+def test_auto_that_assumed_wrong_warns_once_with_the_likely_protocol(protocol, caplog) -> None:
+    """`protocol=auto` on a device that gives no identification assumes mousesystems; a
+    `text` or `sun` device then decodes to nothing, which must not stay silent."""
+    from trackballd.devices.simulated import VirtualClock
+
+    clock = VirtualClock(10**9)
+    with VirtualSerialTrackball(protocol, answer_id=False) as m:
+        dev = SerialDevice(m.tty_path, device_id="tb", detect_ms=20, clock=clock)
+        with dev, caplog.at_level("WARNING", logger="trackballd"):
+            assert dev.protocol == "mousesystems"  # the assumption
+            for step in range(3):
+                m.send(RelativeMotion(5, -3, buttons=1, device_id="tb"))
+                batches = [dev.read(TIMEOUT)]
+                while m.pending():
+                    batches.append(dev.read(TIMEOUT))
+                assert not any(batches), f"step {step}: decoded {batches}"
+                clock.advance(600_000_000)  # 0.6 s of virtual time per packet
+            warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1, warnings
+    assert "none decode as mousesystems" in warnings[0]
+    assert f"?protocol={protocol}" in warnings[0]

@@ -209,3 +209,17 @@ def identification_complete(data: bytes) -> bool:
         return True  # "MZ@" + 00 00 00 is the whole answer
     # A packet header after the ID: the mouse has moved on to reporting motion.
     return bool(ident.short_id) and ident.end < len(d) and bool(d[ident.end] & 0x40)
+
+
+def guess_protocol(sample: bytes, candidates: tuple[str, ...]) -> str | None:
+    """The protocol among `candidates` whose decoder makes the most readings of
+    `sample` (bytes a mouse sent that the assumed protocol could not decode), or None
+    when none makes any: the hint a warning gives for `protocol=auto`."""
+    from .decoders import decoder_for  # the decoders import this module
+
+    best, best_n = None, 0
+    for proto in candidates:
+        n = len(list(decoder_for(proto).feed(sample, 0)))
+        if n > best_n:
+            best, best_n = proto, n
+    return best

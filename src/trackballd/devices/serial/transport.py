@@ -29,7 +29,13 @@ from ..base import Clock, SystemClock
 from ..readings import DeviceInfo, Reading
 from ..urls import DeviceURL, url_flag
 from .decoders import PROTOCOLS, Decoder, decoder_for, decoder_options
-from .detect import FALLBACK_PROTOCOL, Identification, identification_complete, parse_identification
+from .detect import (
+    FALLBACK_PROTOCOL,
+    Identification,
+    guess_protocol,
+    identification_complete,
+    parse_identification,
+)
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +69,9 @@ KNOWN_OPTIONS = TRANSPORT_OPTIONS | _DECODER_OPTIONS
 
 _PORT_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError, termios.error)
 """What pyserial lets through when a port misbehaves: its own, the OS's and termios'."""
+
+UNDECODED_WARN_NS = 1_000_000_000
+UNDECODED_SAMPLE = 512  # bytes kept to guess the protocol from
 
 _PARITY = {"n": serial.PARITY_NONE, "e": serial.PARITY_EVEN, "o": serial.PARITY_ODD}
 
@@ -114,6 +123,12 @@ class SerialDevice:
         self.identification: Identification | None = None
         self.forced_8bit = False  # the port refused 7 data bits
         self._pending: list[Reading] = []  # decoded from bytes that came with the ID
+        # protocol=auto fell back to an assumption: bytes that decode to nothing are
+        # watched, and one warning names the likely protocol (see _watch_undecoded).
+        self._assumed = False
+        self._undecoded = bytearray()
+        self._undecoded_since: int | None = None
+        self._warned_undecoded = False
         # Raw tap for recording (serialrec files): called with (t_ns, bytes) per chunk read.
         self.raw_sink: Callable[[int, bytes], None] | None = None
         self.line: LineSettings | None = None  # the line settings in use once open
@@ -209,6 +224,8 @@ class SerialDevice:
         if self.raw_sink is not None:
             self.raw_sink(t_ns, bytes(data))
         out: list[Reading] = list(dec.feed(data, t_ns))
+        if self._assumed and not self._warned_undecoded:
+            self._watch_undecoded(data, out, t_ns)
         if dec.dropped != self._reported_drops:
             log.debug(
                 "%s: %d garbage byte(s) skipped (%d in all)",
@@ -218,6 +235,37 @@ class SerialDevice:
             )
             self._reported_drops = dec.dropped
         return out
+
+    def _watch_undecoded(self, data: bytes, out: list[Reading], t_ns: int) -> None:
+        """With an assumed protocol: bytes arriving for a second with nothing decoded mean
+        the guess is wrong (a `text` or `sun` device says nothing when RTS rises)."""
+        if out:
+            self._assumed = False  # the assumption holds: stop watching
+            self._undecoded.clear()
+            return
+        if self._undecoded_since is None:
+            self._undecoded_since = t_ns
+        if len(self._undecoded) < UNDECODED_SAMPLE:
+            self._undecoded += data[: UNDECODED_SAMPLE - len(self._undecoded)]
+        if t_ns - self._undecoded_since < UNDECODED_WARN_NS:
+            return
+        self._warned_undecoded = True
+        others = tuple(p for p in PROTOCOLS if p != self.protocol)
+        likely = guess_protocol(bytes(self._undecoded), others)
+        hint = (
+            f"it looks like {likely}: say so in the URL (serial://{self.port}?protocol={likely})"
+            if likely
+            else f"set ?protocol= to one of {', '.join(PROTOCOLS)}"
+        )
+        log.warning(
+            "%s: %d byte(s) in %.1f s and none decode as %s (assumed: the device gave no "
+            "identification); %s",
+            self.device_id,
+            len(self._undecoded),
+            (t_ns - self._undecoded_since) / 1e9,
+            self.protocol,
+            hint,
+        )
 
     def close(self) -> None:
         ser, self._ser = self._ser, None
@@ -335,6 +383,7 @@ class SerialDevice:
                 len(answer),
                 self.fallback,
             )
+            self._assumed = True
             return self.fallback, b""
         if ident.pnp is not None and ident.pnp.checksum_ok is False:
             log.info("%s: PnP ID %s has a bad checksum (ignored)", self.device_id, ident.pnp.id)
