@@ -7,8 +7,8 @@ import sys
 
 from ..controller import Pose
 from ..errors import ProtocolError, TrackballdError
-from ..stream.client import PoseClient
-from ..stream.jsonfmt import pose_to_json
+from ..stream.client import DeviceState, PoseClient
+from ..stream.jsonfmt import pose_to_json, status_to_json
 from .options import TOKEN_ENV, add_token_options, read_token, tcp_arg
 
 __all__ = ["TOKEN_ENV", "register", "run"]
@@ -19,9 +19,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "tail",
         help="print the poses a running daemon streams",
         description=(
-            "Connect to a running 'trackballd run' and print its poses, one per line. "
-            "With --json each line is an object: seq, t_ns, device, target, "
-            "t [x, y, z], q [w, x, y, z]. Device status changes go to stderr."
+            "Connect to a running 'trackballd run' and print its poses, one per line, and "
+            "every device status change (connected, stale, lost) as it arrives: on stderr, "
+            "or with --json as JSON Lines on stdout, one object per line (jq reads them; "
+            "json.tool, which wants one document, does not): poses as {seq, t_ns, device, "
+            "target, t [x, y, z], q [w, x, y, z]}, status changes as {event: status, device, "
+            "status, detail, t_ns}."
         ),
     )
     where = p.add_mutually_exclusive_group()
@@ -31,7 +34,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--tcp", metavar="HOST:PORT", type=tcp_arg, help="connect over TCP instead")
     add_token_options(p)
     p.add_argument("--count", type=int, metavar="N", help="exit after N poses")
-    p.add_argument("--json", action="store_true", help="one JSON object per line")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="JSON Lines on stdout: one object per pose or status change",
+    )
     p.add_argument(
         "--timeout",
         type=float,
@@ -53,20 +60,27 @@ def _human(p: Pose) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.count is not None and args.count < 0:
         raise TrackballdError("--count must be >= 0")
-    client = PoseClient(args.socket, tcp=args.tcp, token=read_token(args), reconnect=True)
     fmt = pose_to_json if args.json else _human
     out = sys.stdout
-    shown: dict[str, str] = {}
+
+    def on_status(st: DeviceState) -> None:
+        # Every change as it is read: a short unplug between two poses shows as
+        # `lost` then `connected`, not as nothing.
+        if args.json:
+            out.write(status_to_json(st.device, st.status, st.detail, st.t_ns) + "\n")
+            out.flush()
+        else:
+            detail = f" ({st.detail})" if st.detail else ""
+            print(f"# {st.device}: {st.status}{detail}", file=sys.stderr, flush=True)
+
+    client = PoseClient(
+        args.socket, tcp=args.tcp, token=read_token(args), reconnect=True, on_status=on_status
+    )
     n = 0
     try:
         client.connect(timeout=args.timeout)
         while args.count is None or n < args.count:
             pose = client.recv(timeout=1.0)
-            for dev, st in client.status.items():
-                if shown.get(dev) != st.status:
-                    shown[dev] = st.status
-                    detail = f" ({st.detail})" if st.detail else ""
-                    print(f"# {dev}: {st.status}{detail}", file=sys.stderr, flush=True)
             if pose is None:
                 continue
             try:

@@ -101,6 +101,7 @@ class PoseClient:
         queue_size: int = 4096,
         backoff_s: tuple[float, float] = (0.05, 2.0),
         io_timeout_s: float = 2.0,
+        on_status: Callable[[DeviceState], None] | None = None,
     ) -> None:
         if socket_path is not None and tcp is not None:
             raise ValueError("give a socket path or a TCP address, not both")
@@ -138,6 +139,8 @@ class PoseClient:
         self._queue: deque[Pose] = deque(maxlen=queue_size)
         self._latest: dict[int, Pose] = {}
         self._status: dict[str, DeviceState] = {}
+        # Called for every status message as it is read (`status` keeps only the last).
+        self.on_status = on_status
         self._errors: deque[P.ErrorReply] = deque(maxlen=64)
         self._awaiting: set[int] = set()
         self._replies: dict[int, P.Ack | P.ErrorReply] = {}
@@ -315,7 +318,10 @@ class PoseClient:
                 self.overflowed += 1
             self._queue.append(ev)
         elif isinstance(ev, P.StatusEvent):
-            self._status[ev.device] = DeviceState(ev.device, ev.status, ev.detail, ev.t_ns)
+            st = DeviceState(ev.device, ev.status, ev.detail, ev.t_ns)
+            self._status[ev.device] = st
+            if self.on_status is not None:
+                self.on_status(st)
         elif isinstance(ev, P.Heartbeat):
             self.heartbeat = ev
         elif isinstance(ev, P.Welcome):

@@ -40,6 +40,19 @@ def pose_to_json(p: Pose) -> str:
     )
 
 
+def status_to_json(device: str, status: str, detail: str, t_ns: int) -> str:
+    """A device status change as `tail --json` prints it among the poses (no newline):
+
+        {"event":"status","device":"sim://demo","status":"lost","detail":"...","t_ns":...}
+
+    Pose readers skip these lines (they have "event" and no "seq")."""
+    return json.dumps(
+        {"event": "status", "device": device, "status": status, "detail": detail, "t_ns": t_ns},
+        separators=(",", ":"),
+        ensure_ascii=False,
+    )
+
+
 def _int(obj: dict[str, Any], key: str, lo: int | None = None) -> int:
     v = obj.get(key)
     if type(v) is not int:  # bool is an int subclass; reject it and floats alike
@@ -84,9 +97,9 @@ def pose_from_json(line: str, *, path: str | None = None, lineno: int | None = N
 
 
 def read_pose_lines(lines: Iterable[str], *, path: str | None = None) -> Iterator[Pose]:
-    """Poses from JSON lines; blank lines are skipped."""
+    """Poses from JSON lines; blank lines and `tail --json`'s status lines are skipped."""
     for i, line in enumerate(lines, 1):
-        if line.strip():
+        if line.strip() and not line.startswith('{"event":'):
             yield pose_from_json(line, path=path, lineno=i)
 
 

@@ -1,0 +1,56 @@
+"""`trackballd tail` shows every device status change as it arrives."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from tests.daemon.conftest import start_daemon
+
+from .conftest import cli_env
+
+# Few readings (a pose every ~200 ms) and a short unplug between two of them.
+SLOW_UNPLUG = (
+    '[[devices]]\nurl = "sim://circle?rate=5&unplug_every_ms=700&unplug_ms=60"\nid = "sim"\n'
+)
+
+
+def test_json_prints_every_status_change_between_poses(tmp_path) -> None:
+    d = start_daemon(tmp_path, SLOW_UNPLUG)
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket), "--json",
+             "--count", "12"],
+            capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
+        )  # fmt: skip
+    finally:
+        d.proc.kill()
+        d.proc.wait(10)
+    assert r.returncode == 0, r.stderr
+    objs = [json.loads(line) for line in r.stdout.splitlines()]  # JSON Lines: every line
+    statuses = [o["status"] for o in objs if o.get("event") == "status"]
+    poses = [o for o in objs if "seq" in o]
+    assert len(poses) == 12
+    # Each unplug shows as lost then connected, though no pose came in between.
+    assert "lost" in statuses and statuses.count("connected") >= 2, statuses
+    i = statuses.index("lost")
+    assert statuses[i + 1] == "connected"
+
+
+def test_human_output_shows_a_short_unplug_on_stderr(tmp_path) -> None:
+    d = start_daemon(tmp_path, SLOW_UNPLUG)
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket),
+             "--count", "12"],
+            capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
+        )  # fmt: skip
+    finally:
+        d.proc.kill()
+        d.proc.wait(10)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("# sim: ")]
+    kinds = [ln.split()[2] for ln in lines]
+    i = kinds.index("lost")
+    assert kinds[i + 1] == "connected", lines
