@@ -9,19 +9,25 @@ from pathlib import Path
 from typing import Any
 
 from ..config import Config, load_config, overrides_from_dotted
+from ..devices.gestures import BUILTINS
+from ..errors import ConfigError
 from .options import host_port
 
 log = logging.getLogger("trackballd")
 
-EPILOG = """\
+EPILOG = f"""\
 device URLs (repeat --device for several; default: the simulated device sim://demo):
   hid://VID:PID[:SERIAL]            a HID mouse, trackball, tablet or 3D mouse
                                     (list them with 'trackballd devices')
+  hid:///dev/hidrawN                one hidraw node
   serial:///dev/ttyUSB0?protocol=auto   a serial trackball (microsoft, logitech, intellimouse,
                                     mousesystems, sun, text, or auto-detect)
   sim://circle?rate=1000&seed=1     the simulated device
-                                    (circle, figure8, spin, drag, sixdof, tablet, demo)
+                                    ({", ".join(BUILTINS)})
   replay://session.jsonl            a recording, replayed in real time
+  URL#ID                            any of them under the device id ID (default: the URL
+                                    without its options), e.g. two of one kind:
+                                    --device 'sim://circle#left' --device 'sim://circle#right'
 
 configuration layers: defaults < /etc/trackballd/config.toml < ~/.config/trackballd/config.toml
   < --config FILE < these flags. SIGHUP reloads it; SIGTERM/SIGINT stop cleanly.
@@ -43,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--device",
         action="append",
         metavar="URL",
-        help="a device to read (replaces the configured devices; repeatable)",
+        help="a device to read, URL or URL#ID (replaces the configured devices; repeatable)",
     )
     p.add_argument("--socket", metavar="PATH", help="Unix socket for the pose stream")
     p.add_argument("--tcp", metavar="HOST:PORT", help="also serve the stream on TCP (loopback)")
@@ -64,6 +70,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _device_entry(spec: str) -> dict[str, str]:
+    """`--device URL` or `--device URL#ID` (device URLs have no fragment of their own)."""
+    url, sep, dev_id = spec.rpartition("#")
+    if not sep:
+        return {"url": spec}
+    if not dev_id or not url:
+        raise ConfigError(f"--device {spec}: URL#ID needs both, e.g. sim://circle#left")
+    return {"url": url, "id": dev_id}
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     flags: dict[str, Any] = {
         "daemon.socket": args.socket,
@@ -72,7 +88,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "outputs.stream.tcp": args.tcp,
     }
     if args.device:
-        flags["devices"] = [{"url": u} for u in args.device]
+        flags["devices"] = [_device_entry(u) for u in args.device]
     if args.opentrack:
         flags["outputs.opentrack.enabled"] = True
         spec = args.opentrack if ":" in args.opentrack else f":{args.opentrack}"

@@ -45,6 +45,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(name).register(sub)
+    for p in sub.choices.values():
+        # `trackballd run -v` as well as `trackballd -v run`; SUPPRESS keeps the value
+        # given before the command when none comes after it.
+        p.add_argument(
+            "-v", "--verbose", action="count", default=argparse.SUPPRESS, help=argparse.SUPPRESS
+        )
+        p.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help=argparse.SUPPRESS)  # fmt: skip
     return parser
 
 
@@ -58,6 +66,15 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        # Ctrl-C at any point, the ~1 s of imports at start-up included: no traceback.
+        print("trackballd: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _setup_logging(args.verbose, args.quiet)
@@ -70,8 +87,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TrackballdError as e:
         print(f"trackballd {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return 130
     except BrokenPipeError:
         # `trackballd tail | head`: the reader left; not an error.
         sys.stderr.close()

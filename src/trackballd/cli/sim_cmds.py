@@ -15,12 +15,13 @@ the protocol's identification, as a real mouse answers RTS.
 from __future__ import annotations
 
 import argparse
+import math
 import random
 import sys
 from pathlib import Path
 
 from ..devices.base import SystemClock
-from ..devices.gestures import BUILTINS, load_script
+from ..devices.gestures import BUILTINS, builtin, load_script
 from ..devices.readings import RelativeMotion
 from ..devices.serial.decoders import PROTOCOLS
 from ..devices.serial.virtual import VirtualSerialTrackball
@@ -69,9 +70,22 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.garbage <= 1.0:
         raise DeviceError(f"--garbage {args.garbage}: a probability, 0..1")
+    if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
+        raise DeviceError(f"--rate {args.rate:g}: packets per second, > 0 (default 40; text 100)")
+    if args.link is not None:
+        parent = Path(args.link).absolute().parent
+        if not parent.is_dir():
+            raise DeviceError(f"--link {args.link}: directory {parent} does not exist")
     g = args.gesture
     script = load_script(g) if g.endswith(".toml") or Path(g).is_file() else g
-    rate = args.rate or _DEFAULT_RATE.get(args.protocol, 40.0)
+    kind = (builtin(g, seed=args.seed) if isinstance(script, str) else script).kind
+    if kind != "relative":
+        relative = [b for b in BUILTINS if b == "random" or builtin(b).kind == "relative"]
+        raise DeviceError(
+            f"--gesture {g} is {kind}: a serial mouse sends relative motion only; "
+            f'use one of {", ".join(relative)} or a script with kind = "relative"'
+        )
+    rate = args.rate if args.rate is not None else _DEFAULT_RATE.get(args.protocol, 40.0)
     clock = SystemClock()
     dev = SimulatedDevice(
         script,
@@ -85,6 +99,10 @@ def run(args: argparse.Namespace) -> int:
     )
     rng = random.Random(args.seed)
     mouse = VirtualSerialTrackball(args.protocol, link=args.link, answer_id=not args.no_id)
+    try:
+        mouse.start()
+    except OSError as e:
+        raise DeviceError(f"cannot make the virtual trackball: {e}") from None
     with mouse:
         print(mouse.tty_path, flush=True)
         print(f"# read it with: serial://{mouse.path}?protocol={args.protocol}", file=sys.stderr)

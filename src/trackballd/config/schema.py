@@ -527,7 +527,8 @@ def cross_key_problems(config: Config) -> list[tuple[Key, str]]:
                 (
                     ("devices", i, what),
                     f"device id {did!r} is already used by devices[{seen[did]}]; "
-                    "give one of them a distinct id",
+                    'give one of them a distinct id (id = "..." in its [[devices]] table; '
+                    "on the command line --device URL#ID)",
                 )
             )
         else:

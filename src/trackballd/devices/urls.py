@@ -55,13 +55,28 @@ def url_flag(what: str, key: str, value: str) -> bool:
     raise DeviceError(f"{what} option {key}={value!r}: use 1 or 0")
 
 
+_PATH_SCHEMES = (("/dev/tty", "serial"), ("/dev/hidraw", "hid"), ("/dev/input/event", "evdev"))
+
+
+def _path_hint(url: str) -> str:
+    """A device path given where a URL belongs: the URL it means."""
+    for prefix, scheme in _PATH_SCHEMES:
+        if url.startswith(prefix) and scheme in BACKENDS:
+            return f" (a device path goes in a URL: {scheme}://{url})"
+    if url.startswith("/") and url.endswith((".jsonl", ".hid", ".serialrec", ".ser", ".log")):
+        return f" (a recording: replay://{url})"
+    return ""
+
+
 def parse_device_url(url: str) -> DeviceURL:
     parts = urlsplit(url)
     scheme = parts.scheme.lower()
     base = scheme.split("+", 1)[0]
     if base not in BACKENDS:
         known = ", ".join(f"{s}://" for s in BACKENDS)
-        raise DeviceError(f"unknown device URL scheme in {url!r}; use one of {known}")
+        raise DeviceError(
+            f"unknown device URL scheme in {url!r}; use one of {known}{_path_hint(url)}"
+        )
     opts = dict(parse_qsl(parts.query, keep_blank_values=True))
     return DeviceURL(url, scheme, parts.netloc, parts.path, opts)
 

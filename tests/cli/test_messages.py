@@ -1,0 +1,73 @@
+"""What a new user types, and what they must get back: a clear error, not a traceback
+or a silent nothing."""
+
+from __future__ import annotations
+
+import pytest
+
+from trackballd.cli.daemon_cmds import load
+from trackballd.cli.main import build_parser, main
+
+
+def _err(r) -> str:
+    assert "Traceback" not in r.stderr, r.stderr
+    return r.stderr
+
+
+def test_simulate_serial_refuses_what_it_cannot_do(cli, tmp_path) -> None:
+    r = cli("simulate-serial", "--gesture", "sixdof", "--duration", "0.1")
+    assert r.returncode == 2 and "a serial mouse sends relative motion only" in _err(r)
+    r = cli("simulate-serial", "--rate", "0", "--duration", "0.1")
+    assert r.returncode == 2 and "--rate 0: packets per second, > 0" in _err(r)
+    r = cli("simulate-serial", "--link", "/nonexistent/dir/x", "--duration", "0.1")
+    assert r.returncode == 2 and "directory /nonexistent/dir does not exist" in _err(r)
+    r = cli("simulate-serial", "--link", str(tmp_path / "tb"), "--duration", "0.1", "--once")
+    assert r.returncode == 0, r.stderr
+
+
+def test_a_device_path_is_answered_with_its_url(cli) -> None:
+    r = cli("run", "--device", "/dev/ttyUSB0")
+    assert r.returncode == 2 and "serial:///dev/ttyUSB0" in _err(r)
+    r = cli("run", "--device", "/dev/hidraw3")
+    assert r.returncode == 2 and "hid:///dev/hidraw3" in _err(r)
+
+
+def test_device_ids_on_the_command_line() -> None:
+    parser = build_parser()
+    cfg = load(
+        parser.parse_args(["run", "--device", "sim://circle#l", "--device", "sim://circle#r"])
+    )
+    assert [(d.url, d.device_id) for d in cfg.devices] == [
+        ("sim://circle", "l"),
+        ("sim://circle", "r"),
+    ]
+    with pytest.raises(Exception, match="on the command line --device URL#ID"):
+        load(parser.parse_args(["run", "--device", "sim://circle", "--device", "sim://circle"]))
+
+
+def test_verbose_and_quiet_after_the_command() -> None:
+    parser = build_parser()
+    assert parser.parse_args(["run", "-v"]).verbose == 1
+    assert parser.parse_args(["-vv", "run"]).verbose == 2
+    assert parser.parse_args(["tail", "-q"]).quiet is True
+    assert parser.parse_args(["tail"]).quiet is False
+
+
+def test_run_help_lists_every_gesture(capsys) -> None:
+    from trackballd.devices.gestures import BUILTINS
+
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    out = capsys.readouterr().out
+    assert ", ".join(BUILTINS) in out and "random" in out
+
+
+def test_ctrl_c_during_start_up_is_not_a_traceback(monkeypatch, capsys) -> None:
+    import trackballd.cli.main as m
+
+    def interrupted() -> None:
+        raise KeyboardInterrupt  # what Ctrl-C does during the imports of build_parser
+
+    monkeypatch.setattr(m, "build_parser", interrupted)
+    assert m.main(["run"]) == 130
+    assert "interrupted" in capsys.readouterr().err
