@@ -49,7 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="decode a hid-recorder file into JSON readings",
         description=(
             "Decode a hid-recorder file (R:, N:, I:, E: lines as the Linux HID tools write "
-            "them) with its own report descriptor and print one JSON reading per line."
+            "them) with its own report descriptor and print one JSON reading per line. "
+            "Exits 1 when it holds reports but none decodes (stderr says why: a vendor-defined "
+            "report, say); other recordings are for 'trackballd replay'."
         ),
     )
     d.add_argument("file", help="the recording ('-' reads standard input)")
@@ -125,6 +127,8 @@ def run_devices(args: argparse.Namespace) -> int:
         print(f"      kind:   {kind}" + (f"  ({c.summary()})" if c and c.applications else ""))
         if c is not None:
             print(f"      fields: {', '.join(c.fields()) or '-'}  [{i.descriptor_source}]")
+        if c is not None and c.unsupported and c.decodable:
+            print(f"      partial: {i.url}?partial=1 decodes its standard reports")
         if i.openable:
             print("      open:   yes" + (f" (but {i.problem})" if i.problem else ""))
         else:
@@ -198,8 +202,19 @@ def _read_text(path: str) -> str:
 
 
 def run_decode(args: argparse.Namespace) -> int:
+    from ..devices.replay import detect_format
+
     path = args.file
-    rec: HidRecording = parse_hid_recording(_read_text(path), path, skip_bad=args.skip_bad)
+    text = _read_text(path)
+    fmt = detect_format(path, text[:65536])
+    if fmt != "hid":
+        what = {"serial": "a serialrec file (raw serial bytes)", "log": "a trackballd log"}[fmt]
+        raise LogFormatError(
+            f"{what}, not a hid-recorder file; 'trackballd replay {path}' plays it "
+            "through the pipeline",
+            path,
+        )
+    rec: HidRecording = parse_hid_recording(text, path, skip_bad=args.skip_bad)
     skipped = len(rec.skipped)
     for line, msg in rec.skipped:
         log.debug("skipped line %d: %s", line, msg)
@@ -241,6 +256,7 @@ def run_decode(args: argparse.Namespace) -> int:
     events = sorted(
         ((ev, dev.number) for dev in rec.devices for ev in dev.events), key=lambda x: x[0].line
     )
+    printed: dict[int, int] = {}
     for ev, number in events:
         decoder = decoders[number]
         data = ev.data
@@ -274,6 +290,7 @@ def run_decode(args: argparse.Namespace) -> int:
             log.debug("line %d: %s", ev.line, e)
             continue
         padded += decoder.padded - before
+        printed[number] = printed.get(number, 0) + len(readings)
         for r in readings:
             obj = reading_json(r)
             if many:
@@ -290,4 +307,20 @@ def run_decode(args: argparse.Namespace) -> int:
         note(f"{padded} short report(s) zero-padded, as the kernel does")
     if undeclared:
         note(f"{undeclared} report(s) with a report ID the descriptor does not declare: ignored")
+    for dev in rec.devices:
+        if dev.events and not printed.get(dev.number):
+            # Exit 0 with nothing on stdout would leave the user guessing why.
+            cls = decoders[dev.number].classification
+            why = (
+                "its pointer data is in a vendor-defined report, which a driver decodes "
+                "by its own protocol, not by HID usages"
+                if cls.unsupported
+                else "no report held motion, buttons or a position"
+            )
+            note(
+                f"{'device ' + str(dev.number) + ': ' if many else ''}{len(dev.events)} "
+                f"report(s), no readings: {why} ({cls.summary()})"
+            )
+    if events and not any(printed.values()):
+        return 1
     return 0

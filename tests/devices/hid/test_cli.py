@@ -75,9 +75,9 @@ def test_decode_multiaxis_and_vendor_reports(capsys, tmp_path):
         "t_ns": 8_000_000, "kind": "multiaxis",
         "tx": 18, "ty": 0, "tz": 248, "rx": 32, "ry": 0, "rz": 23, "buttons": 0,
     }  # fmt: skip
-    # The PenPartner's pen reports are vendor-defined: nothing is printed.
-    rc, rows, _ = decode(capsys, REC / "wacom_penpartner_056a_0061.hid")
-    assert rc == 0 and rows == []
+    # The PenPartner's pen reports are vendor-defined: no readings, exit 1, and why.
+    rc, rows, err = decode(capsys, REC / "wacom_penpartner_056a_0061.hid")
+    assert rc == 1 and rows == [] and "vendor-defined report" in err
 
 
 def test_decode_pads_a_truncated_line_like_the_kernel(capsys, tmp_path):
