@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import pytest
 from PIL import Image
@@ -148,3 +149,61 @@ def test_render_replays_a_log_of_readings_first(egl_ctx, tmp_path, capsys):
         im.seek(im.n_frames - 1)
         last = im.convert("RGB").tobytes()
     assert first != last  # the drag turned the cube
+
+
+@pytest.mark.gl
+def test_gif_frame_delays_carry_the_remainder(egl_ctx, tmp_path):
+    """15 fps is 6.67 cs a frame: rounding each to 7 cs would play 5 % slow, truncating
+    to 6 cs 10 % fast. Read back, the delays add up to the real duration."""
+    poses = tmp_path / "poses.jsonl"
+    write_poses(poses, n=31, duration_s=2.0)
+    out = tmp_path / "out.gif"
+    assert main(["render", str(poses), "--out", str(out), "--size", "64x48", "--fps", "15"]) == 0
+    with Image.open(out) as im:
+        delays = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            delays.append(im.info["duration"])
+    assert len(delays) == 31  # 2 s at 15 fps: t = 0 .. 2.0
+    assert set(delays) == {60, 70}
+    assert abs(sum(delays) - 31 * 1000 / 15) <= 10  # within one GIF tick of n / fps
+
+
+def test_out_paths_follow_one_rule(tmp_path, capsys):
+    poses = tmp_path / "poses.jsonl"
+    write_poses(poses, n=5, duration_s=0.5)
+    for out, why in (
+        (tmp_path / "x.png", "would become a directory"),
+        (tmp_path / "missing" / "x.gif", "does not exist"),
+    ):
+        assert main(["render", str(poses), "--out", str(out)]) == 2
+        assert why in capsys.readouterr().err
+        assert not out.exists()
+    for args in (["--out", str(tmp_path / "d.png")], ["--out", "/nonexistent/x.gif"]):
+        assert main(["demo", "--headless", "--seconds", "1", *args]) == 2
+        assert "Traceback" not in capsys.readouterr().err
+    assert not (tmp_path / "d.png").exists() and not os.path.exists("/nonexistent")
+    assert main(["demo", "--headless", "--seconds", "0"]) == 2
+    assert "--seconds 0: must be > 0" in capsys.readouterr().err
+
+
+def test_render_says_it_wants_poses(tmp_path, capsys):
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    junk = tmp_path / "notes.txt"
+    junk.write_text("hello\n")
+    for path, what in ((empty, "the file is empty"), (junk, "neither poses nor a recording")):
+        assert main(["render", str(path), "--out", str(tmp_path / "o.gif")]) == 2
+        assert f"{what}; want pose JSON lines" in capsys.readouterr().err
+
+
+@pytest.mark.gl
+def test_render_samples_beyond_the_context_say_so(egl_ctx, tmp_path, capsys):
+    poses = tmp_path / "poses.jsonl"
+    write_poses(poses, n=5, duration_s=0.5)
+    too_many = egl_ctx.max_samples * 2
+    if too_many not in (2, 4, 8):
+        pytest.skip(f"this context supports {egl_ctx.max_samples} samples: all choices fit")
+    rc = main(["render", str(poses), "--out", str(tmp_path / "o.gif"), "--samples", str(too_many)])
+    assert rc == 2
+    assert f"supports at most {egl_ctx.max_samples}" in capsys.readouterr().err

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import math
 import os
 import subprocess
 import sys
@@ -18,6 +19,9 @@ from pathlib import Path
 from ..errors import TrackballdError
 
 log = logging.getLogger("trackballd.demo")
+
+
+DEFAULT_OUT = Path("out/demo.gif")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,7 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--seconds", type=float, default=6.0, help="headless: seconds of stream to render (6)"
     )
     p.add_argument(
-        "--out", type=Path, default=Path("out/demo.gif"), help="headless: GIF path (out/demo.gif)"
+        "--out",
+        type=Path,
+        default=None,
+        help=f"headless: OUT.gif or a directory for PNG frames, in a directory that exists "
+        f"(default {DEFAULT_OUT}; its directory is created)",
     )
     p.add_argument("--headless", action="store_true", help="render the GIF even with a display")
     p.set_defaults(func=run)
@@ -73,15 +81,24 @@ def _connect(socket_path: str, proc: subprocess.Popen[bytes]) -> object:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..viewer.headless import check_frames_out
     from ..viewer.window import has_display
 
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise TrackballdError(f"--seconds {args.seconds:g}: must be > 0")
+    headless = args.headless or not has_display()
+    if headless:
+        # Checked before the daemon starts, by the rule render follows.
+        if args.out is None:
+            DEFAULT_OUT.parent.mkdir(exist_ok=True)
+        args.out = check_frames_out(args.out or DEFAULT_OUT)
     with tempfile.TemporaryDirectory(prefix="trackballd-demo-") as tmp:
         sock = os.path.join(tmp, "trackballd.sock")
         with _daemon(args.device, sock) as proc:
             client = _connect(sock, proc)
             print(f"trackballd demo: daemon on {args.device}, pose stream on {sock}")
             try:
-                if has_display() and not args.headless:
+                if not headless:
                     return _window(client)
                 return _headless(client, args.seconds, args.out)
             finally:
@@ -117,7 +134,6 @@ def _headless(client: object, seconds: float, out: Path) -> int:
         f"no display: received {len(poses)} poses (seq {seqs[0]}..{seqs[-1]}) over {span:.1f} s; "
         "rendering headless (EGL)"
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
     n = render_poses(poses, out, size=(480, 360), fps=15.0, progress=sys.stderr)
     print(f"wrote {n} frames to {out.resolve()}")
     return 0

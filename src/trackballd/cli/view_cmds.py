@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import logging
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -168,13 +169,24 @@ def poses_to_render(path: str, read_poses: Any) -> list[Any]:
     first = ""
     with contextlib.suppress(OSError, UnicodeDecodeError), open(path, encoding="utf-8") as f:
         first = f.readline()
+    want = (
+        "want pose JSON lines (what 'trackballd tail --json' and 'trackballd replay LOG "
+        "--out FILE.jsonl' write) or a recording to replay"
+    )
+    if os.path.isfile(path) and os.path.getsize(path) == 0:
+        raise LogFormatError(f"the file is empty; {want}", path=path)
     if first.lstrip().startswith("{"):
         try:
             return list(read_poses(path))
         except LogFormatError as e:
             if not is_trackballd_log(first) or "no pose" not in str(e):
                 raise
-    return replay_poses(path)
+    try:
+        return replay_poses(path)
+    except LogFormatError as e:
+        if "not a recording" in str(e):
+            raise LogFormatError(f"neither poses nor a recording; {want}", path=path) from None
+        raise
 
 
 def replay_poses(path: str) -> list[Any]:
@@ -205,12 +217,14 @@ def replay_poses(path: str) -> list[Any]:
 
 
 def run_render(args: argparse.Namespace) -> int:
+    from ..viewer.headless import check_frames_out
     from ..viewer.playback import read_poses
     from ..viewer.render import render_poses
     from ..viewer.scene import model_scene
 
     if args.fps <= 0:
         raise ConfigError("--fps must be positive for render")
+    check_frames_out(args.out)
     poses = poses_to_render(args.poses, read_poses)
     scene = model_scene(args.model) if args.model else None
     n = render_poses(

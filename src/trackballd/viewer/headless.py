@@ -68,6 +68,13 @@ class Offscreen:
     def __init__(self, ctx: moderngl.Context, width: int, height: int, samples: int = 0) -> None:
         if width <= 0 or height <= 0:
             raise ValueError(f"offscreen size must be positive, got {width}x{height}")
+        if samples > ctx.max_samples:
+            # moderngl only says "the number of samples is invalid".
+            renderer = ctx.info.get("GL_RENDERER", "") or "this GL context"
+            raise TrackballdError(
+                f"--samples {samples}: {renderer} supports at most {ctx.max_samples} "
+                "(0 turns multisampling off)"
+            )
         self.ctx = ctx
         self.size = (width, height)
         self._color = ctx.renderbuffer((width, height), 4, samples=samples)
@@ -197,6 +204,41 @@ def is_gif_path(out: str | Path) -> bool:
     return str(out).lower().endswith(".gif")
 
 
+_OTHER_MEDIA = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff", ".apng", ".mp4")
+
+
+def check_frames_out(out: str | Path) -> Path:
+    """The one rule for where `render` and `demo` write: OUT.gif (an animated GIF) or a
+    directory for PNG frames, in a directory that exists (nothing is created above OUT).
+    Checked before any work is done; raises `TrackballdError`."""
+    out = Path(out)
+    if out.suffix.lower() in _OTHER_MEDIA and not out.is_dir():
+        raise TrackballdError(
+            f"{out}: want OUT.gif (an animated GIF) or a directory for PNG frames; "
+            f"a name ending in {out.suffix} would become a directory"
+        )
+    parent = out.absolute().parent
+    if not parent.is_dir():
+        raise TrackballdError(f"{out}: directory {parent} does not exist")
+    if not is_gif_path(out) and out.exists() and not out.is_dir():
+        raise TrackballdError(
+            f"{out}: exists and is not a directory (give a .gif file or a directory)"
+        )
+    return out
+
+
+def gif_durations_ms(n: int, fps: float) -> list[int]:
+    """Per-frame GIF delays (GIF counts in 1/100 s) whose sum keeps to n / fps: each frame
+    ends at the nearest centisecond of its true end, so the rounding never accumulates
+    (15 fps is 7, 7, 6, ... cs, not 7 cs each, which would play 5 % fast or slow)."""
+    ends = [round((k + 1) * 100.0 / fps) for k in range(n)]
+    out, prev = [], 0
+    for e in ends:
+        out.append(max(1, e - prev) * 10)
+        prev = max(prev + 1, e)
+    return out
+
+
 def _gif_frame(img: Image.Image, k: int) -> Image.Image:
     """A palette frame that Pillow's GIF writer will not merge with its neighbour.
 
@@ -226,13 +268,11 @@ def write_frames(
 ) -> int:
     """Write frames as an animated GIF (when `out` ends in .gif) or numbered PNGs in a directory.
 
-    GIF stores delays in 1/100 s, so the delay is rounded to that. Returns the
-    number of frames given.
+    GIF stores delays in 1/100 s; the remainders are carried (`gif_durations_ms`), so
+    playback keeps to `fps`. Returns the number of frames given.
     """
-    out = Path(out)
+    out = check_frames_out(out)
     if is_gif_path(out):
-        if out.parent and not out.parent.is_dir():
-            raise TrackballdError(f"{out}: directory {out.parent} does not exist")
         images: list[Image.Image] = []
         for k, img in enumerate(frames):
             images.append(_gif_frame(img, k))
@@ -244,17 +284,13 @@ def write_frames(
             out,
             save_all=True,
             append_images=images[1:],
-            duration=max(10, round(1000.0 / fps)),
+            duration=gif_durations_ms(len(images), fps),
             loop=0,
             disposal=1,
             optimize=False,  # palette optimisation would fold the two twin entries into one
         )
         return len(images)
-    if out.exists() and not out.is_dir():
-        raise TrackballdError(
-            f"{out}: exists and is not a directory (give a .gif file or a directory)"
-        )
-    out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(exist_ok=True)
     n = 0
     for n, img in enumerate(frames, start=1):
         img.save(out / f"frame_{n - 1:05d}.png")
