@@ -23,6 +23,7 @@ COMMANDS = (
     "trackballd.cli.hid_cmds",
     "trackballd.cli.sim_cmds",
     "trackballd.cli.record_cmds",
+    "trackballd.cli.install_cmds",
 )
 
 log = logging.getLogger("trackballd")
