@@ -71,3 +71,41 @@ def test_ctrl_c_during_start_up_is_not_a_traceback(monkeypatch, capsys) -> None:
     monkeypatch.setattr(m, "build_parser", interrupted)
     assert m.main(["run"]) == 130
     assert "interrupted" in capsys.readouterr().err
+
+
+def test_plain_words_for_bad_values(cli, tmp_path) -> None:
+    r = cli("run", "--device", "replay://x.jsonl?speed=abc")
+    assert r.returncode == 2
+    assert "speed must be a positive number or max, got 'abc'" in _err(r)
+    assert "could not convert" not in r.stderr
+    log = tmp_path / "cut.jsonl"
+    log.write_text('{"format":"trackballd-log","version":1,"created_ns":0,"meta":{}}\n{"k": "re')
+    r = cli("replay", str(log), "--out", str(tmp_path / "p.jsonl"))
+    assert r.returncode == 2 and "Unterminated string starting at column" in _err(r)
+    r = cli("record", "serial:///dev/nonexistent-tty", "-o", str(tmp_path / "s.jsonl"))
+    assert r.returncode == 2
+    line = next(ln for ln in _err(r).splitlines() if "error:" in ln)
+    assert line.count("/dev/nonexistent-tty") == 1, line
+    assert "No such file or directory" in line
+
+
+def test_quiet_still_says_a_device_is_awaited(tmp_path) -> None:
+    import select
+    import subprocess
+    import sys
+
+    from .conftest import cli_env
+
+    url = f"serial://{tmp_path}/not-plugged-in"
+    cmd = [sys.executable, "-m", "trackballd", "-q", "run", "--device", url,
+           "--socket", str(tmp_path / "tb.sock")]  # fmt: skip
+    p = subprocess.Popen(cmd, env=cli_env(tmp_path), stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stderr is not None
+        # -q: the first thing it says, at once (an old daemon said nothing at all).
+        ready, _, _ = select.select([p.stderr], [], [], 20)
+        line = p.stderr.readline() if ready else ""
+    finally:
+        p.terminate()
+        p.communicate(timeout=20)
+    assert "WARNING" in line and "waiting for it" in line and "not-plugged-in" in line

@@ -179,6 +179,7 @@ class ReconnectingSource:
     def readings(self) -> Iterator[list[Reading]]:
         """Batches of readings; status changes arrive as `DeviceStatus` in the batches."""
         ever_connected = False
+        waiting_said = False
         while not self._stop.is_set():
             try:
                 dev = self.factory()
@@ -190,7 +191,13 @@ class ReconnectingSource:
                 return
             except DeviceError as e:
                 delay = self.backoff.next_delay()
-                log.info("%s: cannot open (%s); retrying in %.2fs", self.device_id, e, delay)
+                if not ever_connected and not waiting_said:
+                    # Once at WARNING, so that even -q says the device is awaited, not
+                    # silently absent (a wrong VID:PID, an unplugged cable).
+                    waiting_said = True
+                    log.warning("%s: cannot open (%s); waiting for it", self.device_id, e)
+                else:
+                    log.info("%s: cannot open (%s); retrying in %.2fs", self.device_id, e, delay)
                 self._wait(delay)
                 continue
             self.device = dev

@@ -418,7 +418,10 @@ def decode_line(line: str) -> Record | Block:
     try:
         d = json.loads(line)
     except json.JSONDecodeError as e:
-        raise ValueError(f"not valid JSON ({e.msg} at column {e.colno})") from None
+        # json's "Unterminated string starting at" already ends in "at"
+        raise ValueError(
+            f"not valid JSON ({e.msg.removesuffix(' at')} at column {e.colno})"
+        ) from None
     except RecursionError:
         raise ValueError("not a record (nested too deeply)") from None
     if not isinstance(d, dict):

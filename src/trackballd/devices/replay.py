@@ -433,7 +433,10 @@ def parse_speed(value: str) -> float | None:
     v = value.strip().lower()
     if v in ("max", "inf"):
         return None
-    s = float(v)
+    try:
+        s = float(v)
+    except ValueError:
+        raise ValueError(f"speed must be a positive number or max, got {value!r}") from None
     if not (s > 0.0 and math.isfinite(s)):
         raise ValueError(f"speed must be a positive number or max, got {value!r}")
     return s

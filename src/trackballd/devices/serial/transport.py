@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import errno
 import logging
+import os
 import termios
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -406,7 +407,10 @@ class SerialDevice:
         return bytes(buf)
 
     def _open_hint(self, e: serial.SerialException) -> str:
-        msg = f"cannot open serial port {self.port!r}: {e}"
+        # pyserial's text repeats the path twice ("could not open port P: [Errno 2] ...:
+        # 'P'"); with an errno the OS's words say it once.
+        why = os.strerror(e.errno) if isinstance(e.errno, int) else str(e)
+        msg = f"cannot open serial port {self.port!r}: {why}"
         if e.errno == errno.EACCES:
             msg += " (add your user to the 'dialout' group, or see config/ for a udev rule)"
         elif e.errno == errno.ENOENT:
