@@ -27,14 +27,16 @@ def cli_env(tmp_path: Path) -> dict[str, str]:
 @pytest.fixture
 def cli(tmp_path: Path) -> Cli:
     """`cli("run", "--device", ...)`: the finished process (stdout, stderr, returncode)."""
-    env = cli_env(tmp_path)
+    base_env = cli_env(tmp_path)
 
-    def run(*args: str, timeout: float = 60.0, **kw: object) -> subprocess.CompletedProcess[str]:
+    def run(
+        *args: str, timeout: float = 60.0, env: dict[str, str] | None = None, **kw: object
+    ) -> subprocess.CompletedProcess[str]:
         return subprocess.run(
             [sys.executable, "-m", "trackballd", *args],
             capture_output=True,
             text=True,
-            env=env,
+            env=base_env if env is None else env,
             timeout=timeout,
             cwd=tmp_path,
             **kw,  # type: ignore[arg-type]

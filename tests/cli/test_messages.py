@@ -8,6 +8,8 @@ import pytest
 from trackballd.cli.daemon_cmds import load
 from trackballd.cli.main import build_parser, main
 
+from .conftest import cli_env
+
 
 def _err(r) -> str:
     assert "Traceback" not in r.stderr, r.stderr
@@ -109,3 +111,13 @@ def test_quiet_still_says_a_device_is_awaited(tmp_path) -> None:
         p.terminate()
         p.communicate(timeout=20)
     assert "WARNING" in line and "waiting for it" in line and "not-plugged-in" in line
+
+
+def test_a_bad_display_is_one_clean_line(cli, tmp_path, monkeypatch) -> None:
+    pytest.importorskip("glfw")
+    env = {**cli_env(tmp_path), "DISPLAY": ":987"}
+    env.pop("WAYLAND_DISPLAY", None)
+    r = cli("view", "--local", env=env)
+    assert r.returncode == 2
+    assert "cannot open a window on DISPLAY=':987'" in _err(r)
+    assert "GLFWError" not in r.stderr and "site-packages" not in r.stderr

@@ -51,9 +51,16 @@ def test_mouse_wheel_is_a_buttonless_relative_device():
 def test_target_cycle_and_mode_toggle():
     assert [next_target(t, 2) for t in (1, 2, 0)] == [2, 0, 1]
     assert next_target(1, 1) == 0
+    # `m` steps through every mode the controller has, then starts over.
+    from trackballd.controller.config import MODES
+
+    seen, m = [], "arcball"
+    for _ in MODES:
+        seen.append(m)
+        m = toggle_mode(m)
+    assert m == "arcball" and sorted(seen) == sorted(MODES)
     assert toggle_mode("arcball") == "trackball"
-    assert toggle_mode("trackball") == "arcball"
-    assert toggle_mode("rolling") == "arcball"
+    assert toggle_mode("trackball") == "rolling"
 
 
 def expected_arcball(p1, p2, centre, r) -> Rotation:
@@ -145,3 +152,20 @@ def test_resize_moves_the_sphere_with_the_window():
 def test_local_config_is_two_cubes():
     cfg = local_config()
     assert cfg.objects == (RigTForm((-1.0, 0.0, 0.0)), RigTForm((1.0, 0.0, 0.0)))
+
+
+def test_view_local_takes_the_scene_from_the_configuration(tmp_path, monkeypatch):
+    from trackballd.cli.view_cmds import local_scene
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "xdg"))
+    cfg = tmp_path / "scene.toml"
+    cfg.write_text(
+        "[scene]\ntarget = 3\n[scene.eye]\ntranslation = [0, 0, 9]\n"
+        + "".join(f"[[scene.objects]]\ntranslation = [{x}, 0, 0]\n" for x in (-2, 0, 2))
+    )
+    pc = local_scene(cfg)
+    assert [o.t for o in pc.objects] == [(-2.0, 0.0, 0.0), (0.0, 0.0, 0.0), (2.0, 0.0, 0.0)]
+    assert pc.eye.t == (0.0, 0.0, 9.0) and pc.target == 3
+    src = LocalSource(pc, clock=Ticks())
+    assert sorted(src.poll().poses) == [0, 1, 2, 3]

@@ -73,7 +73,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--size", type=parse_size, default=(960, 720), help="window size WxH (default 960x720)"
     )
     v.add_argument(
-        "--local", action="store_true", help="no daemon: the mouse drives a local controller"
+        "--local",
+        action="store_true",
+        help="no daemon: the mouse drives a local controller, on the scene of the "
+        "configuration (the usual layers, or --config)",
+    )
+    v.add_argument(
+        "--config", type=Path, metavar="FILE", help="--local: the configuration file (TOML)"
     )
     v.add_argument("--no-vsync", action="store_true", help="do not wait for vertical sync")
     v.add_argument("--no-hud", action="store_true", help="start with the HUD hidden (h toggles)")
@@ -103,6 +109,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=run_render)
 
 
+def local_scene(config_path: Path | None) -> Any:
+    """`view --local`'s pipeline config: the scene (eye, objects, target) and mapping the
+    daemon would use, from the same configuration layers."""
+    from ..config import load_config
+
+    return load_config(config_path).pipeline_config()
+
+
 def run_view(args: argparse.Namespace) -> int:
     from ..viewer.scene import default_scene, model_scene
     from ..viewer.window import ViewerWindow, has_display
@@ -116,9 +130,9 @@ def run_view(args: argparse.Namespace) -> int:
         raise ConfigError("give --socket or --tcp, not both")
     source: object
     if args.local:
-        from ..viewer.local import LocalSource, local_config
+        from ..viewer.local import LocalSource
 
-        config = local_config()
+        config = local_scene(args.config)
         source = LocalSource(config)
         objects = config.objects
     else:

@@ -13,7 +13,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
-from ..controller.config import Mode, PipelineConfig, Viewport
+from ..controller.config import MODES, Mode, PipelineConfig, Viewport
 from ..controller.pose import EYE_TARGET, Pose
 from ..errors import ProtocolError
 from ..geometry import RigTForm
@@ -62,8 +62,9 @@ def next_target(current: int, n_objects: int) -> int:
 
 
 def toggle_mode(mode: str) -> Mode:
-    """arcball <-> trackball (rolling, a device property, toggles to arcball)."""
-    return "trackball" if mode == "arcball" else "arcball"
+    """The next of the controller's modes (`m`): arcball, trackball, rolling, ..., arcball."""
+    i = MODES.index(mode) if mode in MODES else -1
+    return MODES[(i + 1) % len(MODES)]
 
 
 class PoseClientLike(Protocol):

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from types import TracebackType
@@ -30,6 +32,13 @@ from .sources import Action, ViewSource
 log = logging.getLogger(__name__)
 
 HUD_PERIOD_S = 0.25  # HUD text refresh: readable numbers, and Pillow is not free
+
+
+def _glfw_words(message: Warning | str) -> str:
+    """A GLFWError's text without its code and bytes repr: "X11: Failed to open display :9"."""
+    text = str(message)
+    m = re.fullmatch(r"\(\d+\) b(['\"])(.*)\1", text)
+    return m.group(2) if m else text
 
 
 def has_display() -> bool:
@@ -114,10 +123,15 @@ class ViewerWindow:
         import glfw
 
         self._glfw = glfw
-        if not glfw.init():
+        # glfw reports its errors as warnings naming its site-packages file; the reason
+        # belongs in our one error line instead.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ok = glfw.init()
+        if not ok:
+            why = "; ".join(_glfw_words(w.message) for w in caught) or "glfw found no display"
             raise TrackballdError(
-                "cannot open a window: glfw found no display "
-                f"(DISPLAY={os.environ.get('DISPLAY', '')!r}); "
+                f"cannot open a window on DISPLAY={os.environ.get('DISPLAY', '')!r}: {why}; "
                 "use 'trackballd render' for headless output"
             )
         try:
