@@ -19,13 +19,6 @@ from tests.daemon.conftest import DaemonProc, start_daemon
 
 from .helpers import SOAK
 
-SOAK_MARKER = "soak: long reliability runs (make soak); skipped unless TRACKBALLD_SOAK=1"
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    # Until pyproject.toml lists it: --strict-markers needs every marker registered.
-    config.addinivalue_line("markers", SOAK_MARKER)
-
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if SOAK:

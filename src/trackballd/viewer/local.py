@@ -3,7 +3,8 @@
 The window's mouse drives a Pipeline in this process: left drag rotates, right
 drag translates, middle drag or the wheel zooms (the Pipeline's default button
 map), 'o' / Tab cycles the target through the objects and the eye, 'm'
-toggles arcball / trackball, 'r' resets.
+steps through the modes (arcball, trackball, rolling), 'r' resets. The scene
+(eye, objects, target) comes from the configuration (`view_cmds.local_scene`).
 
 Mouse events become the same `Reading` values a device produces, so the
 window exercises the daemon's code path: the cursor as an `AbsolutePosition`
