@@ -56,3 +56,32 @@ def test_outputs_start_live_and_the_rest_is_reported_per_key(daemon_factory, tmp
     d.signal(signal.SIGHUP)
     d.wait_log("SIGHUP: outputs.opentrack: stopped")
     rx.close()
+
+
+def test_spnav_output_starts_and_stops_on_reload(daemon_factory, tmp_path) -> None:
+    d = daemon_factory(SIM)
+    d.wait_log("sim: opened")
+    sock = tmp_path / "spnav.sock"
+    d.config.write_text(SIM + f'[outputs.spnav]\nenabled = true\nsocket = "{sock}"\n')
+    d.signal(signal.SIGHUP)
+    d.wait_log("SIGHUP: outputs.spnav: started")
+    c = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    c.connect(str(sock))  # serving
+    c.close()
+    # A second output on a socket another process holds: refused whole, the first kept.
+    held = tmp_path / "held.sock"
+    holder = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    holder.bind(str(held))
+    holder.listen()
+    d.config.write_text(SIM + f'[outputs.spnav]\nenabled = true\nsocket = "{held}"\nrate_hz = 50\n')
+    d.signal(signal.SIGHUP)
+    assert "cannot start an output" in d.wait_log("configuration not reloaded")
+    c = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    c.connect(str(sock))  # the running one still serves
+    c.close()
+    holder.close()
+    d.config.write_text(SIM)
+    d.signal(signal.SIGHUP)
+    d.wait_log("SIGHUP: outputs.spnav: stopped")
+    assert not sock.exists()
+    _poses_arrive(d)
