@@ -67,3 +67,11 @@ def test_the_package_ships_one_copy_of_each_file() -> None:
     inst = REPO / "src/trackballd/data/install"
     for name in ("70-trackballd.rules", "trackballd.service", "trackballd.toml"):
         assert (inst / name).resolve() == (REPO / "config" / name).resolve()
+
+
+def test_licence_is_an_spdx_string() -> None:
+    """A table is deprecated by setuptools and warns on every install."""
+    import tomllib
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    assert project["license"] == "MIT" and project["license-files"] == ["LICENSE"]

@@ -545,6 +545,9 @@ class Daemon:
                 "cannot start an output: %s",
                 e,
             )
+            if o_old.spnav.enabled and self.spnav is None:
+                # Its socket had to be let go before the new one could take the path.
+                log.error("SIGHUP: outputs.spnav: stopped (the new one could not start)")
             return
         self._switch(new, pipeline)
         if opentrack_changed:
