@@ -121,3 +121,14 @@ def test_a_bad_display_is_one_clean_line(cli, tmp_path, monkeypatch) -> None:
     assert r.returncode == 2
     assert "cannot open a window on DISPLAY=':987'" in _err(r)
     assert "GLFWError" not in r.stderr and "site-packages" not in r.stderr
+
+
+def test_the_two_kinds_of_profile_point_to_each_other(cli, tmp_path) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[[devices]]\nurl = "sim://demo"\nprofile = "spacenavigator"\n')
+    r = cli("run", "--config", str(cfg))
+    assert r.returncode == 2
+    assert "it goes in the URL, hid://VID:PID?profile=spacenavigator" in _err(r)
+    r = cli("run", "--device", "hid://046d:c626?profile=trackball")
+    assert r.returncode == 2
+    assert 'named in the [[devices]] entry, profile = "trackball"' in _err(r)

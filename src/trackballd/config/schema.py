@@ -483,6 +483,18 @@ class Config(_Model):
         )
 
 
+def _hid_profile_hint(name: str) -> str:
+    """A HID decoding profile named where a [profiles] table belongs: say where it goes."""
+    from ..devices.hid.profiles import BUILTIN_PROFILES
+
+    if any(p.name == name.lower() for p in BUILTIN_PROFILES):
+        return (
+            f". {name!r} is a HID decoding profile (what the descriptor gets wrong), not a "
+            f"[profiles] table: it goes in the URL, hid://VID:PID?profile={name.lower()}"
+        )
+    return ""
+
+
 def cross_key_problems(config: Config) -> list[tuple[Key, str]]:
     """Rules that span several keys, checked once the layers are merged."""
     out: list[tuple[Key, str]] = []
@@ -534,7 +546,12 @@ def cross_key_problems(config: Config) -> list[tuple[Key, str]]:
         else:
             seen[did] = i
         if d.profile is not None and _profile_lookup(config.profiles, d.profile) is None:
-            out.append((("devices", i, "profile"), f"no profile {d.profile!r}; {_known(config)}"))
+            out.append(
+                (
+                    ("devices", i, "profile"),
+                    f"no profile {d.profile!r}; {_known(config)}{_hid_profile_hint(d.profile)}",
+                )
+            )
 
     for key, prof in config.profiles.items():
         chain = [key]

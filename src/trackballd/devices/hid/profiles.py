@@ -85,7 +85,11 @@ def get_profile(name: str) -> Profile:
         if p.name == name.lower():
             return p
     known = ", ".join(p.name for p in BUILTIN_PROFILES)
-    raise DeviceError(f"unknown HID device profile {name!r}; known profiles: {known}")
+    raise DeviceError(
+        f"unknown HID device profile {name!r}; known profiles: {known} (a [profiles] table "
+        f'of the configuration is named in the [[devices]] entry, profile = "{name}", not '
+        "in the URL)"
+    )
 
 
 def is_vendor_pointer_application(app_usage: int) -> bool:
