@@ -167,3 +167,16 @@ def test_unknown_source_device_is_refused_not_replayed_as_nothing(tmp_path) -> N
 def test_pacer_never_goes_backwards() -> None:
     p = Pacer(1000, 1.0, 50)
     assert [p.stamp(t) for t in (10, 20, 5, 500, 510)] == [1000, 1010, 1010, 1060, 1070]
+
+
+def test_a_filter_that_matches_nothing_says_so_at_the_end(tmp_path, caplog) -> None:
+    path = _log(tmp_path, [0, 10])  # no device list in its header: found out by reading
+    clock = VirtualClock(T0)
+    dev = _dev(path, clock, "?device=nosuch")
+    dev.open()
+    with caplog.at_level("WARNING"):
+        got = [r for r, _ in _drain(dev, clock)]
+    end = [r for r in got if isinstance(r, DeviceStatus) and r.status is Status.STALE]
+    assert [r for r in got if isinstance(r, RelativeMotion)] == []
+    assert "no reading of device 'nosuch'" in end[0].detail
+    assert "no reading of device 'nosuch'" in caplog.text

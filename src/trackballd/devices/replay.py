@@ -608,8 +608,11 @@ class ReplayDevice:
                 self._seq += 1
                 rec = self.recording
                 note = ""
+                if self.source_device is not None and self.passes == 1 and not self._ids:
+                    note = f"; it holds no reading of device {self.source_device!r}"
+                    log.warning("%s: %s: %s", self.device_id, Path(self.path).name, note[2:])
                 if rec.stats.skipped or rec.stats.bad_reports:
-                    note = (
+                    note += (
                         f"; {len(rec.stats.skipped)} bad line(s) skipped, "
                         f"{rec.stats.bad_reports} undecodable report(s)"
                     )

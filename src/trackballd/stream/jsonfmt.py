@@ -2,7 +2,7 @@
 
 One object per line, keys in this order:
 
-    {"seq":12,"t_ns":1500000,"device":"sim0","target":1,"t":[0.0,0.0,0.0],"q":[1.0,0.0,0.0,0.0]}
+    {"seq":12,"t_ns":1500000,"device":"sim://demo","target":1,"t":[0.0,0.0,0.0],"q":[1.0,0.0,0.0,0.0]}
 
 `q` is scalar first (w, x, y, z). Floats are written with `repr` (shortest
 round-trip form), so `pose_from_json(pose_to_json(p)) == p` bit for bit.
