@@ -498,7 +498,13 @@ class Daemon:
         if self._reloading is not None and not self._reloading.done():
             log.warning("SIGHUP: a reload is still in progress; this one is ignored")
             return
-        self._reloading = self._loop.create_task(self._reload_config())
+        self._reloading = self._loop.create_task(self._guarded_reload())
+
+    async def _guarded_reload(self) -> None:
+        try:
+            await self._reload_config()
+        except Exception:  # a bug in a reload must not end the daemon, nor pass unseen
+            log.exception("SIGHUP: reload failed; the running configuration stays")
 
     async def _reload_config(self) -> None:
         """SIGHUP, all or nothing: the new configuration is checked whole (the file, every
