@@ -62,11 +62,15 @@ def test_what_needs_root_is_printed_not_failed(cli, tmp_path) -> None:
 
 
 def test_the_package_ships_one_copy_of_each_file() -> None:
-    """config/ is the one place; the package's install/ files point to it (a wheel
-    holds their contents)."""
+    """One source for each: config/ for the unit and the example (the package's
+    install/ files point to it; a wheel holds their contents), the generator for the rule."""
     inst = REPO / "src/trackballd/data/install"
-    for name in ("70-trackballd.rules", "trackballd.service", "trackballd.toml"):
+    for name in ("trackballd.service", "trackballd.toml"):
         assert (inst / name).resolve() == (REPO / "config" / name).resolve()
+    # The rule is generated (trackballd devices --udev-rules); config/ holds the same text.
+    from trackballd.devices.hid.backend import udev_rules_text
+
+    assert (REPO / "config/70-trackballd.rules").read_text() == udev_rules_text()
 
 
 def test_licence_is_an_spdx_string() -> None:

@@ -10,9 +10,9 @@ from tests.daemon.conftest import start_daemon
 
 from .conftest import cli_env
 
-# Few readings (a pose every ~200 ms) and a short unplug between two of them.
+# A pose every 100 ms and, every 1.5 s, a short unplug between two of them.
 SLOW_UNPLUG = (
-    '[[devices]]\nurl = "sim://circle?rate=5&unplug_every_ms=700&unplug_ms=60"\nid = "sim"\n'
+    '[[devices]]\nurl = "sim://circle?rate=10&unplug_every_ms=1500&unplug_ms=60"\nid = "sim"\n'
 )
 
 
@@ -21,7 +21,7 @@ def test_json_prints_every_status_change_between_poses(tmp_path) -> None:
     try:
         r = subprocess.run(
             [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket), "--json",
-             "--count", "12"],
+             "--count", "25"],
             capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
         )  # fmt: skip
     finally:
@@ -31,7 +31,7 @@ def test_json_prints_every_status_change_between_poses(tmp_path) -> None:
     objs = [json.loads(line) for line in r.stdout.splitlines()]  # JSON Lines: every line
     statuses = [o["status"] for o in objs if o.get("event") == "status"]
     poses = [o for o in objs if "seq" in o]
-    assert len(poses) == 12
+    assert len(poses) == 25
     # Each unplug shows as lost then connected, though no pose came in between.
     assert "lost" in statuses and statuses.count("connected") >= 2, statuses
     i = statuses.index("lost")
@@ -43,7 +43,7 @@ def test_human_output_shows_a_short_unplug_on_stderr(tmp_path) -> None:
     try:
         r = subprocess.run(
             [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket),
-             "--count", "12"],
+             "--count", "25"],
             capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
         )  # fmt: skip
     finally:

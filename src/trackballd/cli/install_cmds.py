@@ -1,5 +1,7 @@
 """`trackballd install`: put the udev rule, the systemd user unit and the example
-configuration where the system looks for them, from the copies in the package.
+configuration where the system looks for them: the rule as `trackballd devices
+--udev-rules` prints it (config/70-trackballd.rules is the same text), the unit and
+the example from the copies in the package (data/install/, links to config/).
 
     pipx install .              # or: pip install --user .
     trackballd install --udev --systemd --config
@@ -22,6 +24,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..config import user_config_path
+from ..devices.hid.backend import udev_rules_text
 from ..errors import ConfigError
 
 UDEV_RULES_DIR = Path("/etc/udev/rules.d")
@@ -100,7 +103,7 @@ def plan(
             Step(
                 "udev rule (hidraw access for the user at the seat)",
                 _under(root, UDEV_RULES_DIR / RULE_NAME),
-                packaged(RULE_NAME),
+                udev_rules_text(),
                 0o644,
                 True,
                 False,

@@ -28,7 +28,7 @@ from ..config import Config, DeviceEntry, OpentrackOutput, SpnavOutput, diff_dev
 from ..controller import EYE_TARGET, Pipeline, Pose
 from ..devices.base import ReconnectingSource
 from ..devices.logfile import ControlRecord, LogWriter
-from ..devices.readings import DeviceStatus, Reading, Status
+from ..devices.readings import DeviceStatus, Reading, RelativeMotion, Status
 from ..devices.urls import open_url
 from ..errors import ConfigError, RecordingError, TrackballdError
 from ..record.configjson import pipeline_config_to_json
@@ -71,6 +71,18 @@ def tighten_timer_slack(ns: int = TIMER_SLACK_NS) -> bool:
         return False
 
 
+DAEMON_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def block_daemon_signals() -> None:
+    """In a reader thread: leave the daemon's signals to the main thread.
+
+    A signal delivered to a thread blocked in hidapi's poll() makes it fail with
+    EINTR, which hidapi reports as a read error: an unplug that never happened."""
+    with contextlib.suppress(AttributeError, OSError):  # no pthread_sigmask off POSIX
+        signal.pthread_sigmask(signal.SIG_BLOCK, DAEMON_SIGNALS)
+
+
 @dataclass
 class DeviceStats:
     readings: int = 0
@@ -78,6 +90,9 @@ class DeviceStats:
     last_t_ns: int = 0
     status: str = "starting"
     stale: bool = False
+    # The newest motion reading was relative: a mouse or trackball at rest sends nothing,
+    # so silence means idle, not stale.
+    relative: bool = False
 
 
 @dataclass
@@ -114,6 +129,9 @@ def reload_notes(old: Config, new: Config) -> list[str]:
     for key in ("tcp", "token"):
         if getattr(old.outputs.stream, key) != getattr(new.outputs.stream, key):
             notes.append(f"outputs.stream.{key}: changed; takes effect at the next restart")
+    for section in ("websocket", "osc"):
+        if getattr(old.outputs, section) != getattr(new.outputs, section):
+            notes.append(f"outputs.{section}: changed; takes effect at the next restart")
     return notes
 
 
@@ -142,6 +160,8 @@ class Daemon:
         self.server: PoseServer | None = None
         self.opentrack: OpenTrackOutput | None = None
         self.spnav: Any = None
+        self.web: Any = None  # stream.webserver.WebServer, imported only when enabled
+        self.osc: Any = None  # stream.osc.OscOutput, likewise
         self.recorder: LogWriter | None = None
         self.runners: dict[str, _Runner] = {}
         self._queue: deque[list[Reading]] = deque()
@@ -213,6 +233,32 @@ class Daemon:
             self.opentrack = self._make_opentrack(out.opentrack, self.pipeline)
         if out.spnav.enabled:
             self.spnav = await self._make_spnav(out.spnav)
+        if out.websocket.enabled:
+            from ..stream.webserver import WebServer
+
+            w = out.websocket
+            host, port = w.address
+            self.web = WebServer(
+                host,
+                port,
+                token=w.token,
+                origins=w.origins,
+                allowed_hosts=w.allowed_hosts,
+                control_handler=self._on_control,
+                max_clients=w.max_clients,
+            )
+            await self.web.start()
+            self._web_state()
+        if out.osc.enabled:
+            from ..stream.osc import OscOutput
+
+            o2 = out.osc
+            self.osc = OscOutput(
+                *o2.address,
+                max_rate_hz=o2.max_rate_hz,
+                bridge_target=self.pipeline.target if o2.bridge_quat else None,
+            )
+            log.info("OSC output to %s", o2.send_to)
 
     @staticmethod
     def _make_opentrack(o: OpentrackOutput, pipeline: Pipeline) -> OpenTrackOutput:
@@ -234,6 +280,34 @@ class Daemon:
         await server.start()
         log.info("spacenavd-compatible output on %s", s.socket)
         return server
+
+    def _osc_follow_target(self) -> None:
+        """opentrack's /bridge/quat follows the selected target (when it is on)."""
+        if self.osc is not None and self.config.outputs.osc.bridge_quat:
+            self.osc.bridge_target = self.pipeline.target
+
+    def _web_state(self) -> None:
+        """What the web page shows beside the poses: mode, target, the scene's defaults."""
+        if self.web is None:
+            return
+        cfg = self.pipeline.config
+        vp = cfg.viewport
+
+        def rbt(r: Any) -> dict[str, list[float]]:
+            return {"t": list(r.t), "q": list(r.r)}
+
+        self.web.publish_state(
+            mode=self.pipeline.mode(),
+            target=self.pipeline.target,
+            scene={
+                "eye": rbt(cfg.eye),
+                "objects": [rbt(o) for o in cfg.objects],
+                "fovy_deg": vp.fovy_deg,
+                "z_near": vp.z_near,
+                "z_far": vp.z_far,
+                "sphere_radius": cfg.sphere_radius,
+            },
+        )
 
     def _start_recording(self) -> None:
         d = self.config.daemon
@@ -272,6 +346,10 @@ class Daemon:
             await self.spnav.close()
         if self.opentrack is not None:
             self.opentrack.close()
+        if self.osc is not None:
+            self.osc.close()
+        if self.web is not None:
+            await self.web.close()
         if self.server is not None:
             await self.server.close()
 
@@ -307,6 +385,7 @@ class Daemon:
 
     def _device_thread(self, runner: _Runner) -> None:
         dev_id = runner.entry.device_id
+        block_daemon_signals()
         try:
             for batch in runner.source.readings():
                 self._push(batch)
@@ -342,6 +421,10 @@ class Daemon:
         if self.server is not None:
             # Now, not on the next loop iteration: that would cost every pose a loop turn.
             self.server.flush()
+        if self.web is not None:
+            self.web.flush()
+        if self.osc is not None:
+            self.osc.flush()  # one bundle per drain
         if self.recorder is not None:
             self._flush_recording()
 
@@ -358,10 +441,17 @@ class Daemon:
             st = runner.stats
             st.readings += len(batch)
             st.last_t_ns = time.monotonic_ns()
+            last = batch[-1]
+            if not isinstance(last, DeviceStatus):
+                st.relative = isinstance(last, RelativeMotion)
             if st.stale:
                 st.stale = False
                 if server is not None:
                     server.publish_status(
+                        runner.entry.device_id, Status.CONNECTED.value, "data again"
+                    )
+                if self.web is not None:
+                    self.web.publish_status(
                         runner.entry.device_id, Status.CONNECTED.value, "data again"
                     )
         feed = pipeline.feed
@@ -375,6 +465,8 @@ class Daemon:
                     runner.stats.readings -= 1  # a status is not a reading
                 if server is not None:
                     server.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
+                if self.web is not None:
+                    self.web.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
             elif spnav is not None:
                 self._buttons_changed(r.device_id, r.buttons)
             try:
@@ -418,6 +510,10 @@ class Daemon:
             self.server.publish(p, superseded=superseded)
         if self.opentrack is not None:
             self.opentrack.publish(p)
+        if self.web is not None:
+            self.web.publish(p, superseded=superseded)
+        if self.osc is not None:
+            self.osc.publish(p)
         if self.spnav is not None and p.target == self.pipeline.target:
             eye = self.pipeline.manipulator.pose(EYE_TARGET)
             self.spnav.update(p.rbt, p.t_ns, frame=eye)
@@ -488,6 +584,10 @@ class Daemon:
             self._record(ctl)
         for p in poses:
             self._publish(p)
+        self._web_state()
+        if self.osc is not None:
+            self._osc_follow_target()
+            self.osc.flush()
 
     # ----- reload and housekeeping ---------------------------------------------
     def _on_sighup(self) -> None:
@@ -621,6 +721,8 @@ class Daemon:
                 self._start_device(entry)
             except TrackballdError as e:  # checked above; a race with the filesystem
                 log.error("SIGHUP: %s: %s", dev_id, e)
+        self._web_state()
+        self._osc_follow_target()
         log.info(
             "SIGHUP: reloaded (%d added, %d removed, %d changed, %d unchanged)",
             len(diff.added),
@@ -632,18 +734,26 @@ class Daemon:
     async def _housekeeping(self) -> None:
         while True:
             await asyncio.sleep(RECORD_FLUSH_NS / 1e9)
-            stale_ns = self.config.daemon.stale_after_ms * 1_000_000  # a reload may change it
             if self.recorder is not None:
                 self._flush_recording()
-            now = time.monotonic_ns()
-            for dev_id, r in self.runners.items():
-                st = r.stats
-                if (
-                    st.status == "connected"
-                    and not st.stale
-                    and st.last_t_ns
-                    and now - st.last_t_ns > stale_ns
-                ):
-                    st.stale = True
-                    if self.server is not None:
-                        self.server.publish_status(dev_id, Status.STALE.value, "no data")
+            self._mark_stale(time.monotonic_ns())
+
+    def _mark_stale(self, now: int) -> None:
+        """`stale` after daemon.stale_after_ms without data, per kind: an absolute or 6-DOF
+        device (and any replay, whose silence is its end) goes stale; a relative one is
+        only idle (a mouse at rest sends nothing), so it is never marked."""
+        stale_ns = self.config.daemon.stale_after_ms * 1_000_000
+        for dev_id, r in self.runners.items():
+            st = r.stats
+            if (
+                st.status == "connected"
+                and not st.stale
+                and st.last_t_ns
+                and now - st.last_t_ns > stale_ns
+                and (not st.relative or r.entry.url.startswith("replay:"))
+            ):
+                st.stale = True
+                if self.server is not None:
+                    self.server.publish_status(dev_id, Status.STALE.value, "no data")
+                if self.web is not None:
+                    self.web.publish_status(dev_id, Status.STALE.value, "no data")
