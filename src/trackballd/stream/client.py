@@ -18,7 +18,7 @@ import socket
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from types import TracebackType
 
@@ -129,6 +129,8 @@ class PoseClient:
         self._next_attempt = 0.0
         self._lost_reason: str | None = None
         self._goodbye: P.Goodbye | None = None
+        self._state: P.State | None = None  # kept across reconnects until a new one
+        self._scene: dict[int, RigTForm] = {}
         self._fatal: ProtocolError | None = None
         self._ever_started = False
         self._welcomed_before = False
@@ -349,6 +351,11 @@ class PoseClient:
                 self._errors.append(ev)
         elif isinstance(ev, P.Goodbye):
             self._goodbye = ev
+        elif isinstance(ev, P.State):
+            self._state = ev
+        elif isinstance(ev, P.ScenePoses):
+            for i, rbt in enumerate(ev.poses, start=ev.first):
+                self._scene[i] = rbt
 
     def _on_open(self) -> None:
         if self._max_rate or self._mask:
@@ -457,6 +464,17 @@ class PoseClient:
 
     # ----- state --------------------------------------------------------------
     @property
+    def scene(self) -> dict[int, RigTForm]:
+        """Every target's pose as the daemon had it when we connected (SCENE); the poses
+        streamed since are newer (`latest`)."""
+        return dict(self._scene)
+
+    @property
+    def state(self) -> P.State | None:
+        """The daemon's last STATE (target, mode, pivot, spin), None before the first."""
+        return self._state
+
+    @property
     def status(self) -> dict[str, DeviceState]:
         """Last reported status per device name."""
         return dict(self._status)
@@ -526,8 +544,21 @@ class PoseClient:
         return self._request(lambda rid: P.encode_select_target(rid, target), wait, timeout)
 
     def set_mode(self, mode: str, *, wait: bool = False, timeout: float = 2.0) -> int:
-        """`arcball`, `trackball` or `rolling`."""
+        """`arcball`, `trackball`, `rolling` or `turntable`."""
         return self._request(lambda rid: P.encode_set_mode(rid, mode), wait, timeout)
+
+    def navigate(
+        self,
+        action: str,
+        view: str | None = None,
+        pivot: Sequence[float] | None = None,
+        *,
+        wait: bool = False,
+        timeout: float = 2.0,
+    ) -> int:
+        """`snap` (to `view`: front, back, left, right, top, bottom, iso, nearest), `pivot`
+        (set to a world point), `clear_pivot`, `stop_spin`, `undo`, `redo`."""
+        return self._request(lambda rid: P.encode_navigate(rid, action, view, pivot), wait, timeout)
 
     def send_viewport(
         self,
