@@ -10,7 +10,7 @@ from trackballd.devices.readings import DeviceStatus, RelativeMotion, Status
 from trackballd.devices.replay import Pacer, ReplayDevice, device_from_url, parse_speed
 from trackballd.devices.simulated import VirtualClock
 from trackballd.devices.urls import open_url, parse_device_url
-from trackballd.errors import DeviceError
+from trackballd.errors import DeviceError, UnsupportedDevice
 
 from .helpers import HID_RECORDINGS
 
@@ -144,12 +144,39 @@ def test_bad_urls_and_files(tmp_path) -> None:
         open_url("replay:///x.jsonl?sped=2")
     with pytest.raises(DeviceError, match="speed"):
         open_url("replay:///x.jsonl?speed=-1")
+    # A missing file is an error when the URL is opened (a daemon refuses it at start),
+    # not a device to wait for.
     with pytest.raises(DeviceError, match="no such file"):
-        open_url(f"replay://{tmp_path}/missing.jsonl").open()
-    assert isinstance(open_url(f"replay://{tmp_path}/a.jsonl"), ReplayDevice)
+        open_url(f"replay://{tmp_path}/missing.jsonl")
+    with pytest.raises(DeviceError, match=r"relative to /"):
+        open_url("replay://surely-missing-here.jsonl")
+    path = _log(tmp_path, [0, 10])
+    assert isinstance(open_url(f"replay://{path}"), ReplayDevice)
+
+
+def test_unknown_source_device_is_refused_not_replayed_as_nothing(tmp_path) -> None:
+    path = tmp_path / "two.jsonl"
+    with LogWriter(path, {"devices": [{"id": "m", "url": "sim://demo"}, {"id": "n"}]}) as w:
+        w.append(RelativeMotion(1, 1, t_ns=T0, seq=1, device_id="m"))
+    dev = _dev(path, VirtualClock(T0), "?device=nosuch")
+    with pytest.raises(UnsupportedDevice, match="has no device 'nosuch'; it holds"):
+        dev.open()
     assert parse_speed("max") is None and parse_speed("2.5") == 2.5
 
 
 def test_pacer_never_goes_backwards() -> None:
     p = Pacer(1000, 1.0, 50)
     assert [p.stamp(t) for t in (10, 20, 5, 500, 510)] == [1000, 1010, 1010, 1060, 1070]
+
+
+def test_a_filter_that_matches_nothing_says_so_at_the_end(tmp_path, caplog) -> None:
+    path = _log(tmp_path, [0, 10])  # no device list in its header: found out by reading
+    clock = VirtualClock(T0)
+    dev = _dev(path, clock, "?device=nosuch")
+    dev.open()
+    with caplog.at_level("WARNING"):
+        got = [r for r, _ in _drain(dev, clock)]
+    end = [r for r in got if isinstance(r, DeviceStatus) and r.status is Status.STALE]
+    assert [r for r in got if isinstance(r, RelativeMotion)] == []
+    assert "no reading of device 'nosuch'" in end[0].detail
+    assert "no reading of device 'nosuch'" in caplog.text

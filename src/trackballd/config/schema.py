@@ -127,7 +127,9 @@ class DaemonSection(_Model):
 
     socket: PathValue = Field(default_factory=default_socket_path)
     log_level: LogLevel = "info"
-    record: PathValue | None = None  # append every reading and pose to this log
+    record: PathValue | None = None  # every reading, control and pose to this log
+    # An existing non-empty `record` file is refused at start unless this is true.
+    record_overwrite: bool = False
     stale_after_ms: Annotated[int, Field(ge=1, le=3_600_000)] = 1000
     # Readings closer together than this are handed to the pipeline in one batch
     # (0 = every read at once): bounds the loop's wakeups for 8 kHz devices.
@@ -592,6 +594,18 @@ class Config(_Model):
         )
 
 
+def _hid_profile_hint(name: str) -> str:
+    """A HID decoding profile named where a [profiles] table belongs: say where it goes."""
+    from ..devices.hid.profiles import BUILTIN_PROFILES
+
+    if any(p.name == name.lower() for p in BUILTIN_PROFILES):
+        return (
+            f". {name!r} is a HID decoding profile (what the descriptor gets wrong), not a "
+            f"[profiles] table: it goes in the URL, hid://VID:PID?profile={name.lower()}"
+        )
+    return ""
+
+
 def cross_key_problems(config: Config) -> list[tuple[Key, str]]:
     """Rules that span several keys, checked once the layers are merged."""
     out: list[tuple[Key, str]] = []
@@ -646,13 +660,19 @@ def cross_key_problems(config: Config) -> list[tuple[Key, str]]:
                 (
                     ("devices", i, what),
                     f"device id {did!r} is already used by devices[{seen[did]}]; "
-                    "give one of them a distinct id",
+                    'give one of them a distinct id (id = "..." in its [[devices]] table; '
+                    "on the command line --device URL#ID)",
                 )
             )
         else:
             seen[did] = i
         if d.profile is not None and _profile_lookup(config.profiles, d.profile) is None:
-            out.append((("devices", i, "profile"), f"no profile {d.profile!r}; {_known(config)}"))
+            out.append(
+                (
+                    ("devices", i, "profile"),
+                    f"no profile {d.profile!r}; {_known(config)}{_hid_profile_hint(d.profile)}",
+                )
+            )
 
     for key, prof in config.profiles.items():
         chain = [key]

@@ -3,11 +3,12 @@
 The window's mouse drives a Pipeline in this process: left drag rotates, right
 drag translates, middle drag or the wheel zooms (the Pipeline's default button
 map), 'o' / Tab cycles the target through the objects and the eye, 'm'
-toggles arcball / trackball, 't' turntable, 'r' resets; 1 / 3 / 7 snap to the
-front / right / top view (with Ctrl: back / left / bottom), 9 iso, 'n' the
-nearest axis-aligned view, 'z' / 'y' undo / redo, space stops a spin. While
-something moves on its own (a spin, a snap animation) each frame feeds the
-pipeline a `Tick` from the injected clock.
+steps through the modes (arcball, trackball, rolling, turntable), 't' turntable,
+'r' resets; 1 / 3 / 7 snap to the front / right / top view (with Ctrl: back / left /
+bottom), 9 iso, 'n' the nearest axis-aligned view, 'z' / 'y' undo / redo, space stops
+a spin. While something moves on its own (a spin, a snap animation) each frame feeds
+the pipeline a `Tick` from the injected clock. The scene (eye, objects, target) comes
+from the configuration (`view_cmds.local_scene`).
 
 Mouse events become the same `Reading` values a device produces, so the
 window exercises the daemon's code path: the cursor as an `AbsolutePosition`
