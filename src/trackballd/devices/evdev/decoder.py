@@ -1,0 +1,289 @@
+"""evdev events -> `Reading`s (sans-I/O): `(type, code, value, t_ns)` in, readings out at each
+SYN_REPORT, for the kind of pointer the device's `Capabilities` describe.
+
+What a frame (the events up to a SYN_REPORT) gives:
+
+* relative (mice, trackballs): one `RelativeMotion` with the frame's REL_X / REL_Y, the wheels
+  and the buttons, when anything moved or a button changed. A device with REL_WHEEL_HI_RES
+  (or REL_HWHEEL_HI_RES) is read from the hi-res axis only, 120 units to a notch, the
+  remainder carried to the next frame; its legacy REL_WHEEL events (the kernel sends both)
+  are ignored, so nothing is counted twice. `wheel` stays in notches, as hidraw gives it.
+* absolute (tablets, touchpads, touch screens): an `AbsolutePosition` from ABS_X / ABS_Y with
+  the axes' absinfo ranges, ABS_PRESSURE normalised to 0..1 over its range, `touching` from
+  BTN_TOUCH, when an axis or a key changed. A device with BTN_TOOL_* codes is in range while a
+  tool is down; when the tool leaves, one last reading (touching False) is sent, then nothing
+  until it is back (the hidraw decoder's In Range rule). A wheel gives an extra
+  `RelativeMotion`.
+* multiaxis (3D mice): a `MultiAxis` from X, Y, Z, RX, RY, RZ: ABS axes keep their last value
+  (raw, as hidraw gives them; spacenavd maps them to -500..500 by the absinfo range), REL axes
+  count only in their own frame (the kernel drops zero REL events, so an absent axis is 0).
+
+Buttons: `caps.button_bit` (BTN_LEFT bit 0, BTN_RIGHT bit 1, BTN_MIDDLE bit 2, ...; a 3D
+mouse's BTN_0 bit 0), as state: a frame without key events keeps them.
+
+SYN_DROPPED (the client's buffer overflowed; Documentation/input/event-codes.rst): every event
+up to and including the next SYN_REPORT is dropped, then the decoder takes the keys and axis
+values from `state()` (EVIOCGKEY / EVIOCGABS on a live device) as libevdev does, and sends a
+reading if that changed what the last one said (a button released during the gap is not left
+held). Relative motion lost in the gap is lost. `dropped` counts the SYN_DROPPEDs, `resyncs`
+the state reads. Without a `state` (a recording) the state stays as it was.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable
+
+from ..readings import AbsolutePosition, MultiAxis, Reading, RelativeMotion
+from . import codes as C
+from .caps import (
+    KIND_ABSOLUTE,
+    KIND_MULTIAXIS,
+    KIND_RELATIVE,
+    SIX_AXES,
+    TOOL_CODES,
+    Capabilities,
+    KernelState,
+    button_bit,
+)
+
+log = logging.getLogger(__name__)
+
+Event = tuple[int, int, int, int]
+"""(type, code, value, t_ns)."""
+
+_ABS_WATCHED = frozenset({C.ABS_X, C.ABS_Y, C.ABS_PRESSURE})
+
+
+def _notches(acc: int) -> tuple[int, int]:
+    """Whole notches in `acc` hi-res units (toward zero) and the remainder carried."""
+    n = abs(acc) // C.HIRES_PER_NOTCH
+    n = n if acc >= 0 else -n
+    return n, acc - n * C.HIRES_PER_NOTCH
+
+
+class EvdevDecoder:
+    """Decodes one evdev device's events (see the module docstring). One thread."""
+
+    def __init__(
+        self,
+        caps: Capabilities,
+        *,
+        device_id: str = "",
+        state: Callable[[], KernelState] | None = None,
+    ) -> None:
+        self.caps = caps
+        self.kind = caps.kind
+        self.device_id = device_id
+        self._state_fn = state
+        self.keys: set[int] = set()
+        self.abs: dict[int, int] = {c: a.value for c, a in caps.absinfo.items()}
+        self._multiaxis = self.kind == KIND_MULTIAXIS
+        self._bits: dict[int, int | None] = {}
+        rel = caps.codes.get(C.EV_REL, frozenset())
+        self._hires_v = C.REL_WHEEL_HI_RES in rel
+        self._hires_h = C.REL_HWHEEL_HI_RES in rel
+        self._acc_v = 0
+        self._acc_h = 0
+        self._has_tools = any(k in TOOL_CODES for k in caps.key_codes())
+        self._has_touch = caps.has(C.EV_KEY, C.BTN_TOUCH)
+        ab = caps.codes.get(C.EV_ABS, frozenset())
+        self._abs_axes = tuple(a in ab and a not in rel for a in SIX_AXES)
+        self._x_range = self._range(C.ABS_X)
+        self._y_range = self._range(C.ABS_Y)
+        p = caps.absinfo.get(C.ABS_PRESSURE)
+        self._p_range = (p.minimum, p.maximum) if p is not None else None
+        # the frame being collected
+        self._rel = [0] * C.REL_CNT
+        self._moved = False
+        self._dirty = False
+        self._keys_changed = False
+        self._dropping = False
+        # what the last reading said
+        self._buttons = 0
+        self._in_range = False
+        self._touching = False
+        self.dropped = 0
+        self.resyncs = 0
+        self.frames = 0
+
+    def _range(self, code: int) -> tuple[int, int]:
+        a = self.caps.absinfo.get(code)
+        return (a.minimum, a.maximum) if a is not None else (0, 1)
+
+    # -- state ---------------------------------------------------------------------
+    def set_state(self, st: KernelState) -> None:
+        """Take the kernel's state (at open) without sending anything."""
+        self.keys = set(st.keys)
+        self.abs.update(st.abs)
+        self._buttons = self._button_mask()
+
+    def _bit(self, code: int) -> int | None:
+        b = self._bits.get(code, -1)
+        if b == -1:
+            b = button_bit(code, multiaxis=self._multiaxis)
+            self._bits[code] = b
+        return b
+
+    def _button_mask(self) -> int:
+        mask = 0
+        for k in self.keys:
+            b = self._bit(k)
+            if b is not None:
+                mask |= 1 << b
+        return mask
+
+    # -- events --------------------------------------------------------------------
+    def feed_many(self, events: Iterable[Event]) -> list[Reading]:
+        out: list[Reading] = []
+        for ev_type, code, value, t_ns in events:
+            if ev_type == C.EV_SYN:
+                out.extend(self.feed(ev_type, code, value, t_ns))
+            else:
+                self.feed(ev_type, code, value, t_ns)
+        return out
+
+    def feed(self, ev_type: int, code: int, value: int, t_ns: int) -> list[Reading]:
+        """One event; the readings a SYN_REPORT completes (none for other events)."""
+        if ev_type == C.EV_SYN:
+            if code == C.SYN_REPORT:
+                if self._dropping:
+                    return self._resync(t_ns)
+                return self._frame(t_ns)
+            if code == C.SYN_DROPPED:
+                if not self._dropping:
+                    self.dropped += 1
+                    log.info("%s: SYN_DROPPED: events lost; resyncing", self.device_id or "evdev")
+                self._dropping = True
+                self._clear()
+            return []  # SYN_CONFIG, SYN_MT_REPORT (protocol A: not decoded)
+        if self._dropping:
+            return []
+        if ev_type == C.EV_REL:
+            if 0 <= code < C.REL_CNT and value:
+                self._rel[code] += value
+                self._moved = True
+        elif ev_type == C.EV_KEY:
+            down = value != 0  # 2 is autorepeat: still down
+            if (code in self.keys) != down:
+                if down:
+                    self.keys.add(code)
+                else:
+                    self.keys.discard(code)
+                self._keys_changed = True
+        elif ev_type == C.EV_ABS and self.abs.get(code) != value:
+            self.abs[code] = value
+            if code in _ABS_WATCHED or (self._multiaxis and code in SIX_AXES):
+                self._dirty = True
+        return []
+
+    def _clear(self) -> None:
+        self._rel = [0] * C.REL_CNT
+        self._moved = self._dirty = self._keys_changed = False
+
+    def _resync(self, t_ns: int) -> list[Reading]:
+        """The SYN_REPORT that ends a dropped stretch: take the kernel's state."""
+        self._dropping = False
+        self._clear()
+        if self._state_fn is None:
+            return []
+        st = self._state_fn()
+        self.resyncs += 1
+        keys = set(st.keys)
+        changed_keys = keys != self.keys
+        changed_abs = any(
+            self.abs.get(c) != v
+            for c, v in st.abs.items()
+            if c in _ABS_WATCHED or (self._multiaxis and c in SIX_AXES)
+        )
+        self.keys = keys
+        self.abs.update(st.abs)
+        self._keys_changed = changed_keys
+        self._dirty = changed_abs
+        if not (changed_keys or changed_abs):
+            return []
+        return self._frame(t_ns)
+
+    # -- frames --------------------------------------------------------------------
+    def _wheels(self) -> tuple[int, int]:
+        r = self._rel
+        if self._hires_v or r[C.REL_WHEEL_HI_RES]:
+            self._hires_v = True  # seen without the capability bits (a bare event stream)
+            wheel, self._acc_v = _notches(self._acc_v + r[C.REL_WHEEL_HI_RES])
+        else:
+            wheel = r[C.REL_WHEEL]
+        if self._hires_h or r[C.REL_HWHEEL_HI_RES]:
+            self._hires_h = True
+            hwheel, self._acc_h = _notches(self._acc_h + r[C.REL_HWHEEL_HI_RES])
+        else:
+            hwheel = r[C.REL_HWHEEL]
+        return wheel, hwheel
+
+    def _frame(self, t_ns: int) -> list[Reading]:
+        self.frames += 1
+        if not (self._moved or self._dirty or self._keys_changed):
+            return []  # e.g. a frame of MSC_SCAN / MSC_TIMESTAMP or of MT axes only
+        r = self._rel
+        wheel, hwheel = self._wheels() if self._moved else (0, 0)
+        buttons = self._button_mask() if self._keys_changed else self._buttons
+        changed = buttons != self._buttons
+        self._buttons = buttons
+        out: list[Reading] = []
+        did = self.device_id
+        if self.kind == KIND_RELATIVE:
+            dx, dy = r[C.REL_X], r[C.REL_Y]
+            if dx or dy or wheel or hwheel or changed:
+                out.append(RelativeMotion(dx, dy, wheel, hwheel, buttons, t_ns=t_ns, device_id=did))
+        elif self.kind == KIND_ABSOLUTE:
+            out.extend(self._absolute(buttons, t_ns))
+            if wheel or hwheel:
+                out.append(RelativeMotion(0, 0, wheel, hwheel, buttons, t_ns=t_ns, device_id=did))
+        elif self.kind == KIND_MULTIAXIS:
+            moved = self._dirty or any(r[a] for a in SIX_AXES)
+            if moved or changed:
+                tx, ty, tz, rx, ry, rz = (
+                    self.abs.get(a, 0) if self._abs_axes[a] else r[a] for a in SIX_AXES
+                )
+                out.append(MultiAxis(tx, ty, tz, rx, ry, rz, buttons, t_ns=t_ns, device_id=did))
+        self._clear()
+        return out
+
+    def _absolute(self, buttons: int, t_ns: int) -> list[Reading]:
+        pressure = 0.0
+        if self._p_range is not None:
+            lo, hi = self._p_range
+            if hi > lo:
+                pv = self.abs.get(C.ABS_PRESSURE, lo)
+                pressure = min(1.0, max(0.0, (pv - lo) / (hi - lo)))
+        if self._has_touch:
+            touching = C.BTN_TOUCH in self.keys
+        elif self._p_range is not None:
+            touching = pressure > 0.0
+        else:
+            touching = False
+        in_range = (not self._has_tools or any(k in TOOL_CODES for k in self.keys)) or touching
+        send = in_range or self._in_range or self._touching
+        self._in_range, self._touching = in_range, touching
+        if not send:
+            return []
+        return [
+            AbsolutePosition(
+                self.abs.get(C.ABS_X, 0),
+                self.abs.get(C.ABS_Y, 0),
+                *self._x_range,
+                *self._y_range,
+                pressure,
+                touching,
+                buttons,
+                t_ns=t_ns,
+                device_id=self.device_id,
+            )
+        ]
+
+    @property
+    def multiaxis_relative(self) -> bool:
+        """True when a 3D mouse's axes are REL (their values sum when readings are merged)."""
+        return self._multiaxis and not any(self._abs_axes)
+
+
+__all__ = ["EvdevDecoder", "Event"]

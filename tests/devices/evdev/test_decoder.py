@@ -1,0 +1,269 @@
+"""The evdev decoder: frames, buttons, hi-res wheels, absinfo scaling, tools, 3D mice, SYN_DROPPED.
+
+Event numbers are written out as the kernel's (input-event-codes.h) where it matters, so a
+wrong constant in `codes` fails here, not only in a comparison of the module with itself.
+"""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from trackballd.devices.evdev import codes as C
+from trackballd.devices.evdev.caps import AbsInfo, Capabilities, KernelState, button_bit
+from trackballd.devices.evdev.decoder import EvdevDecoder
+from trackballd.devices.readings import AbsolutePosition, MultiAxis, RelativeMotion
+
+EV_SYN, EV_KEY, EV_REL, EV_ABS, EV_MSC = 0, 1, 2, 3, 4
+SYN = (EV_SYN, 0, 0)
+DROPPED = (EV_SYN, 3, 0)
+BTN_LEFT, BTN_RIGHT, BTN_MIDDLE, BTN_SIDE = 0x110, 0x111, 0x112, 0x113
+
+
+def caps(
+    rel: set[int] = frozenset(),  # type: ignore[assignment]
+    keys: set[int] = frozenset(),  # type: ignore[assignment]
+    absinfo: dict[int, AbsInfo] | None = None,
+) -> Capabilities:
+    codes = {EV_SYN: frozenset({0})}
+    if rel:
+        codes[EV_REL] = frozenset(rel)
+    if keys:
+        codes[EV_KEY] = frozenset(keys)
+    if absinfo:
+        codes[EV_ABS] = frozenset(absinfo)
+    return Capabilities("test", codes=codes, absinfo=absinfo or {})
+
+
+MOUSE = caps({0, 1, 8, 6}, {BTN_LEFT, BTN_RIGHT, BTN_MIDDLE, BTN_SIDE})
+HIRES_MOUSE = caps({0, 1, 8, 6, 11, 12}, {BTN_LEFT, BTN_RIGHT, BTN_MIDDLE})
+TABLET = caps(
+    {8},
+    {0x140, 0x141, 0x14A, 0x14B, 0x14C},  # pen, rubber, touch, stylus, stylus2
+    {0: AbsInfo(0, 21600), 1: AbsInfo(-100, 13500), 24: AbsInfo(0, 1023)},
+)
+
+
+def run(dec: EvdevDecoder, events: list[tuple[int, int, int]], t0: int = 1000) -> list:
+    out = []
+    for i, (t, c, v) in enumerate(events):
+        out.extend(dec.feed(t, c, v, t0 + i))
+    return out
+
+
+def test_kernel_numbers() -> None:
+    assert (C.REL_WHEEL, C.REL_HWHEEL, C.REL_WHEEL_HI_RES, C.REL_HWHEEL_HI_RES) == (8, 6, 11, 12)
+    assert (C.ABS_PRESSURE, C.ABS_MT_SLOT, C.ABS_MT_TRACKING_ID) == (0x18, 0x2F, 0x39)
+    assert (C.BTN_TOUCH, C.BTN_TOOL_PEN, C.BTN_TOOL_FINGER, C.BTN_STYLUS) == (330, 320, 325, 331)
+    assert C.code_name(EV_REL, 11) == "REL_WHEEL_HI_RES"
+    assert C.code_name(EV_KEY, 30) == "KEY_0x1e"
+
+
+def test_kernel_numbers_match_python_evdev() -> None:
+    ecodes = pytest.importorskip("evdev.ecodes")
+    names = [n for n in dir(C) if n[:4] in ("EV_S", "EV_K", "EV_R", "EV_A", "SYN_", "REL_", "ABS_")]
+    names += [n for n in dir(C) if n.startswith("BTN_")]
+    for n in names:
+        if hasattr(ecodes, n):
+            assert getattr(C, n) == getattr(ecodes, n), n
+
+
+def test_relative_frame_and_buttons() -> None:
+    dec = EvdevDecoder(MOUSE, device_id="m")
+    out = run(
+        dec,
+        [
+            *[(EV_REL, 0, 5), (EV_REL, 1, -3), (EV_REL, 0, 2), SYN],  # two REL_X in a frame add
+            *[(EV_MSC, 4, 0x90001), (EV_KEY, BTN_LEFT, 1), SYN],
+            *[(EV_KEY, BTN_SIDE, 1), (EV_REL, 8, -1), SYN],
+            *[(EV_KEY, BTN_LEFT, 0), (EV_KEY, BTN_SIDE, 0), SYN],
+        ],
+    )
+    assert [(r.dx, r.dy, r.wheel, r.buttons) for r in out] == [
+        (7, -3, 0, 0),
+        (0, 0, 0, 0b1),
+        (0, 0, -1, 0b1001),
+        (0, 0, 0, 0),
+    ]
+    assert all(isinstance(r, RelativeMotion) and r.device_id == "m" for r in out)
+    assert out[0].t_ns == 1003  # stamped with the SYN_REPORT's time
+
+
+def test_no_reading_without_change() -> None:
+    dec = EvdevDecoder(MOUSE)
+    assert run(dec, [(EV_MSC, 4, 1), SYN, SYN, (EV_KEY, 30, 1), SYN]) == []  # KEY_A: no button
+
+
+def test_buttons_follow_hid_numbering() -> None:
+    # hid-input: HID button N of a mouse -> BTN_MOUSE + N - 1; the hidraw decoder: bit N - 1
+    for n in range(1, 9):
+        assert button_bit(0x110 + n - 1) == n - 1
+    # a 3D mouse's HID button N -> BTN_MISC + N - 1 (BTN_0, ...), also past BTN_9
+    assert button_bit(0x100, multiaxis=True) == 0
+    assert button_bit(0x110, multiaxis=True) == 16
+    assert button_bit(0x100) is None
+    assert (button_bit(0x14B), button_bit(0x14C)) == (1, 2)  # barrel buttons as hidraw's
+    assert button_bit(0x14A) is None and button_bit(0x140) is None  # touch and tools: not buttons
+    assert button_bit(30) is None
+
+
+def test_hires_wheel_counts_once() -> None:
+    dec = EvdevDecoder(HIRES_MOUSE)
+    # the kernel sends REL_WHEEL -1 with REL_WHEEL_HI_RES -120 for each notch
+    out = run(dec, [(EV_REL, 8, -1), (EV_REL, 11, -120), SYN] * 3)
+    assert [r.wheel for r in out] == [-1, -1, -1]
+    # a hi-res wheel in eighths: a notch every 8 events, the legacy event ignored
+    out = run(dec, [(EV_REL, 11, 15), SYN] * 7 + [(EV_REL, 11, 15), (EV_REL, 8, 1), SYN])
+    assert [r.wheel for r in out] == [1]
+    out = run(dec, [(EV_REL, 12, 60), SYN, (EV_REL, 12, 60), (EV_REL, 6, 1), SYN])
+    assert [r.hwheel for r in out] == [1]
+
+
+def test_hires_seen_without_capability_bits() -> None:
+    dec = EvdevDecoder(caps({0, 1}, {BTN_LEFT}))  # the bits say nothing of the wheels
+    out = run(dec, [(EV_REL, 8, 1), (EV_REL, 11, 120), SYN, (EV_REL, 8, 1), SYN])
+    assert [r.wheel for r in out] == [1]  # once hi-res was seen, legacy events are ignored
+
+
+@given(st.lists(st.integers(-240, 240), max_size=60))
+def test_hires_notches_lose_nothing(steps: list[int]) -> None:
+    dec = EvdevDecoder(HIRES_MOUSE)
+    total = 0
+    for s in steps:
+        for r in dec.feed_many([(2, 11, s, 0), (0, 0, 0, 0)]):
+            total += r.wheel
+    acc = sum(steps)
+    # what is sent plus what is carried is exactly what came; the carry is under a notch
+    assert total * 120 + dec._acc_v == acc
+    assert abs(dec._acc_v) < 120
+
+
+def test_tablet_absinfo_pressure_and_tools() -> None:
+    dec = EvdevDecoder(TABLET, device_id="pen")
+    out = run(
+        dec,
+        [
+            *[(EV_ABS, 0, 10800), (EV_ABS, 1, 6700), (EV_KEY, 0x140, 1), SYN],  # hover
+            *[(EV_KEY, 0x14A, 1), (EV_ABS, 24, 1023), (EV_KEY, 0x14B, 1), SYN],  # tip down
+            *[(EV_KEY, 0x14A, 0), (EV_ABS, 24, 0), (EV_KEY, 0x14B, 0), SYN],  # tip up
+            *[(EV_KEY, 0x140, 0), SYN],  # out of range: one last reading
+            *[(EV_ABS, 0, 5), SYN],  # nothing while away
+            *[(EV_REL, 8, 1), SYN],  # the wheel still counts
+        ],
+    )
+    abs_ = [r for r in out if isinstance(r, AbsolutePosition)]
+    assert [(r.touching, r.pressure, r.buttons) for r in abs_] == [
+        (False, 0.0, 0),
+        (True, 1.0, 0b10),
+        (False, 0.0, 0),
+        (False, 0.0, 0),
+    ]
+    r = abs_[0]
+    assert (r.x, r.y, r.x_min, r.x_max, r.y_min, r.y_max) == (10800, 6700, 0, 21600, -100, 13500)
+    assert r.normalized() == (0.5, pytest.approx(6800 / 13600))
+    wheels = [r for r in out if isinstance(r, RelativeMotion)]
+    assert [(w.wheel, w.dx) for w in wheels] == [(1, 0)]
+
+
+def test_touchpad_single_touch_emulation_ignores_mt_only_frames() -> None:
+    pad = caps(
+        None,  # type: ignore[arg-type]
+        {BTN_LEFT, 0x145, 0x14A},
+        {0: AbsInfo(0, 1280), 1: AbsInfo(0, 800), 0x2F: AbsInfo(0, 4), 0x35: AbsInfo(0, 1280)},
+    )
+    dec = EvdevDecoder(pad)
+    out = run(dec, [(EV_ABS, 0x35, 100), (EV_KEY, 0x145, 1), (EV_KEY, 0x14A, 1), (EV_ABS, 0, 100)])
+    out += run(dec, [SYN, (EV_ABS, 0x35, 101), SYN, (EV_KEY, BTN_LEFT, 1), SYN])
+    assert [(r.x, r.touching, r.buttons) for r in out] == [(100, True, 0), (100, True, 1)]
+
+
+SPACEMOUSE_ABS = caps(
+    None,  # type: ignore[arg-type]
+    {0x100, 0x101},
+    {a: AbsInfo(-350, 350) for a in range(6)},
+)
+SPACEMOUSE_REL = caps(set(range(6)), {0x100, 0x101})
+
+
+def test_multiaxis_absolute_axes_keep_their_value() -> None:
+    dec = EvdevDecoder(SPACEMOUSE_ABS)
+    assert SPACEMOUSE_ABS.kind == "multiaxis"
+    out = run(dec, [(EV_ABS, 0, 10), (EV_ABS, 1, -20), (EV_ABS, 2, 30), SYN])
+    out += run(dec, [(EV_ABS, 3, 1), (EV_ABS, 4, 2), (EV_ABS, 5, -350), SYN])
+    out += run(dec, [(EV_KEY, 0x101, 1), SYN])
+    assert [(r.tx, r.ty, r.tz, r.rx, r.ry, r.rz, r.buttons) for r in out] == [
+        (10, -20, 30, 0, 0, 0, 0),
+        (10, -20, 30, 1, 2, -350, 0),
+        (10, -20, 30, 1, 2, -350, 0b10),
+    ]
+    assert all(isinstance(r, MultiAxis) for r in out)
+    assert not dec.multiaxis_relative
+
+
+def test_multiaxis_relative_axes_count_in_their_frame() -> None:
+    dec = EvdevDecoder(SPACEMOUSE_REL)
+    out = run(dec, [(EV_REL, 0, 5), (EV_REL, 5, -7), SYN, (EV_REL, 1, 3), SYN])
+    assert [(r.tx, r.ty, r.rz) for r in out] == [(5, 0, -7), (0, 3, 0)]
+    assert dec.multiaxis_relative
+
+
+def test_kinds() -> None:
+    assert MOUSE.kind == "relative"
+    assert TABLET.kind == "absolute"
+    gamepad = caps(None, {0x130, 0x131}, {a: AbsInfo(-32768, 32767) for a in range(6)})  # type: ignore[arg-type]
+    assert gamepad.kind == "none"
+    assert caps(None, {30, 31}).kind == "none"  # type: ignore[arg-type]
+
+
+def test_syn_dropped_drops_to_the_next_report_and_resyncs() -> None:
+    kernel = KernelState(keys=frozenset(), abs={})
+    dec = EvdevDecoder(MOUSE, state=lambda: kernel)
+    out = run(dec, [(EV_KEY, BTN_LEFT, 1), SYN])
+    assert [r.buttons for r in out] == [1]
+    # the buffer overflowed: the release was lost; what follows up to SYN_REPORT is partial
+    out = run(dec, [DROPPED, (EV_REL, 0, 50), (EV_KEY, BTN_RIGHT, 1), SYN])
+    assert dec.dropped == 1 and dec.resyncs == 1
+    assert [(r.dx, r.buttons) for r in out] == [(0, 0)]  # the kernel says nothing is held
+    out = run(dec, [(EV_REL, 0, 1), SYN])
+    assert [(r.dx, r.buttons) for r in out] == [(1, 0)]
+
+
+def test_syn_dropped_resync_restores_absolute_state() -> None:
+    kernel = KernelState(keys=frozenset({0x140}), abs={0: 2000, 1: 3000, 24: 0})
+    dec = EvdevDecoder(TABLET, state=lambda: kernel)
+    run(dec, [(EV_KEY, 0x140, 1), (EV_KEY, 0x14A, 1), (EV_ABS, 0, 10), (EV_ABS, 24, 500), SYN])
+    out = run(dec, [DROPPED, (EV_ABS, 0, 99), SYN])
+    assert [(r.x, r.y, r.touching, r.pressure) for r in out] == [(2000, 3000, False, 0.0)]
+    # nothing changed since: a second drop sends nothing
+    assert run(dec, [DROPPED, SYN]) == []
+    assert dec.dropped == 2 and dec.resyncs == 2
+
+
+def test_syn_dropped_without_state_keeps_state_and_counts() -> None:
+    dec = EvdevDecoder(MOUSE)
+    run(dec, [(EV_KEY, BTN_LEFT, 1), SYN])
+    assert run(dec, [DROPPED, (EV_REL, 0, 9), DROPPED, SYN]) == []
+    assert dec.dropped == 1 and dec.resyncs == 0  # one stretch, however many markers
+    assert [(r.dx, r.buttons) for r in run(dec, [(EV_REL, 0, 1), SYN])] == [(1, 1)]
+
+
+def test_set_state_at_open() -> None:
+    dec = EvdevDecoder(MOUSE)
+    dec.set_state(KernelState(keys=frozenset({BTN_MIDDLE})))
+    assert [r.buttons for r in run(dec, [(EV_REL, 0, 1), SYN])] == [0b100]
+
+
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 5), st.integers(0, 0x2FF), st.integers(-(2**31), 2**31 - 1)),
+        max_size=200,
+    )
+)
+def test_any_event_stream_decodes(events: list[tuple[int, int, int]]) -> None:
+    for c in (MOUSE, HIRES_MOUSE, TABLET, SPACEMOUSE_ABS, SPACEMOUSE_REL):
+        dec = EvdevDecoder(c, state=lambda: KernelState())
+        for r in run(dec, events):
+            assert isinstance(r, RelativeMotion | AbsolutePosition | MultiAxis)
+            if isinstance(r, AbsolutePosition):
+                assert 0.0 <= r.pressure <= 1.0
