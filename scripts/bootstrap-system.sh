@@ -3,7 +3,7 @@
 # are missing, and only when we may (root with apt-get). Anything it cannot
 # install is reported; the tests that need it skip with that reason.
 set -u
-pkgs=(xvfb xauth libegl1 libgl1-mesa-dri libglx-mesa0 libspnav0 libspnav-dev gcc python3-venv)
+pkgs=(xvfb xauth libegl1 libgl1-mesa-dri libglx-mesa0 libspnav0 libspnav-dev gcc linux-libc-dev python3-venv)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -11,7 +11,9 @@ Formats (`detect_format` tells them apart by their first lines; docs/recording.m
   HID decoder built from the file's `R:` descriptor (and the profile of its
   VID:PID), one report at a time;
 - serialrec (`serialrec.py`): raw serial bytes fed to the protocol's decoder
-  in the chunks and at the times they arrived.
+  in the chunks and at the times they arrived;
+- evemu and libinput record (`evdev/evemu.py`, `evdev/librecord.py`): evdev events
+  through the evdev decoder, built from the file's capability bits and absinfo.
 
 `open_recording(path)` validates the file's head and returns a `Recording`
 whose `records()` yields (line, record) in file order, with the recorded
@@ -60,7 +62,7 @@ from .urls import DeviceURL, url_flag
 
 log = logging.getLogger(__name__)
 
-FORMATS = ("log", "hid", "serial")
+FORMATS = ("log", "hid", "serial", "evemu", "libinput")
 URL_OPTIONS = ("speed", "loop", "max_pause_ms", "device", "skip_bad")
 DEFAULT_MAX_PAUSE_MS = 1000.0
 _MAX_BATCH = 4096  # readings one read() hands out at speed=max
@@ -71,7 +73,8 @@ _HID_TAGS = frozenset("DRNPIE")
 
 
 def detect_format(path: str | os.PathLike[str], head: str | None = None) -> str:
-    """'log', 'hid' or 'serial' from the file's first lines. Raises `LogFormatError`."""
+    """'log', 'hid', 'serial', 'evemu' or 'libinput' from the file's first lines.
+    Raises `LogFormatError`."""
     p = str(path)
     if head is None:
         try:
@@ -87,6 +90,11 @@ def detect_format(path: str | os.PathLike[str], head: str | None = None) -> str:
         return "log"
     if is_serial_recording(head):
         return "serial"
+    from .evdev.recordings import sniff  # evemu and libinput record: before hid (E:, N:, I:)
+
+    evdev_fmt = sniff(head)
+    if evdev_fmt is not None:
+        return evdev_fmt
     for raw in head.splitlines():
         line = raw.strip()
         if not line or line.startswith("#"):
@@ -97,7 +105,8 @@ def detect_format(path: str | os.PathLike[str], head: str | None = None) -> str:
         break
     raise LogFormatError(
         "not a recording: want a trackballd log (JSON header line), a hid-recorder file "
-        "(R:/N:/I:/E: lines) or a serialrec file (F: trackballd-serialrec)",
+        "(R:/N:/I:/E: lines), a serialrec file (F: trackballd-serialrec), an evemu file "
+        "(# EVEMU, B:/A:/E: lines) or a libinput record file (version:, devices:)",
         p,
         1,
     )
@@ -161,6 +170,10 @@ def open_recording(
         return _open_hid(p, skip_bad)
     if fmt == "serial":
         return _open_serial(p, skip_bad)
+    if fmt in ("evemu", "libinput"):
+        from .evdev.recordings import open_evdev_recording
+
+        return open_evdev_recording(p, _read_text(p), fmt, skip_bad=skip_bad)
     raise LogFormatError(f"unknown recording format {fmt!r} (use {', '.join(FORMATS)})", p)
 
 
