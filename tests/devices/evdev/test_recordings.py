@@ -198,10 +198,86 @@ LIB_ERRORS = [
         6,
         "integer",
     ),
-    ("version: 1\ndevices:\n- evdev: {}\n  events: [\n", 4, "not valid YAML"),
+    ("version: 1\ndevices:\n- evdev: {}\n  events: [\n", 4, "unterminated ["),
+    ("version: 1\ndevices:\n- evdev:\n    name: x\n   id: [1]\n", 5, "indentation"),
+    ('version: 1\ndevices:\n- evdev: {name: "x}\n', 3, "unterminated quoted"),
     ("version: 1\ndevices:\n- evdev: {codes: {a: [1]}}\n", 3, "must be a number"),
     ("version: 1\ndevices:\n- {}\n", 3, "without its 'evdev'"),
 ]
+
+
+WITH_LIBINPUT = """\
+version: 1
+ndevices: 1
+libinput:
+  version: "1.25.0"
+  git: "unknown"
+devices:
+- node: /dev/input/event4
+  evdev:
+    name: "A # mouse"  # a name may hold a '#'
+    id: [3, 1133, 49297, 273]
+    codes:
+      1: [272, 273, 274] # EV_KEY
+      2: [0, 1, 8, 11] # EV_REL
+  hid: {}
+  events:
+  - libinput:
+    - {time: 0.000000, type: DEVICE_ADDED, seat: seat0, logical_seat: default}
+  - evdev:
+    - [  0,      0,   2,   0,       3] # EV_REL / REL_X                     3
+    - [  0,      0,   1, 272,       1] # EV_KEY / BTN_LEFT                  1
+    - [  0,      0,   0,   0,       0] # ------------ SYN_REPORT (0) ---------- +0ms
+  - libinput:
+    - {time: 0.000120, type: POINTER_MOTION, delta: [  3.00,  0.00], unaccel: [ 3.00, 0.00]}
+  -
+  - evdev:
+    - [  0,   8004,   2,   1,      -2]
+    - [  0,   8004,   0,   0,       0]
+"""
+
+
+def test_libinput_events_of_libinput_itself_are_skipped() -> None:
+    [rec] = parse_libinput_record(WITH_LIBINPUT)
+    assert rec.caps.name == "A # mouse"
+    assert [(e.t_ns, e.type, e.code, e.value, e.line) for e in rec.events] == [
+        (0, 2, 0, 3, 19),
+        (0, 1, 272, 1, 20),
+        (0, 0, 0, 0, 21),
+        (8_004_000, 2, 1, -2, 26),
+        (8_004_000, 0, 0, 0, 27),
+    ]
+
+
+def _plain(node: object) -> object:
+    if node is None:
+        return None
+    v = node.value  # type: ignore[attr-defined]
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    return v
+
+
+def _strs(x: object) -> object:
+    if isinstance(x, list):
+        return [_strs(i) for i in x]
+    if isinstance(x, dict):
+        return {str(k): _strs(v) for k, v in x.items()}
+    if isinstance(x, float):
+        return repr(x)
+    if isinstance(x, str) and x.replace(".", "", 1).isdigit() and "." in x:
+        return repr(float(x))  # YAML reads 3.00 as a float; the subset keeps the text
+    return None if x is None else str(x)
+
+
+@pytest.mark.parametrize("text", [G903.read_text(), SYNAPTICS.read_text(), WITH_LIBINPUT])
+def test_yaml_subset_agrees_with_pyyaml(text: str) -> None:
+    yaml = pytest.importorskip("yaml")
+    from trackballd.devices.evdev.librecord import parse_yaml_subset
+
+    assert _strs(_plain(parse_yaml_subset(text))) == _strs(yaml.safe_load(text))
 
 
 @pytest.mark.parametrize(("text", "line", "why"), LIB_ERRORS)
@@ -263,3 +339,28 @@ def test_any_text_parses_or_names_a_line(text: str) -> None:
             parse(text, "t")
         except LogFormatError as e:
             assert e.path == "t"
+
+
+_scalar = st.one_of(st.integers(-(2**40), 2**40), st.text("abcxyz_", min_size=1, max_size=6))
+_key = st.text("abcdefgh", min_size=1, max_size=5)
+_tree = st.recursive(
+    st.lists(_scalar, max_size=5),
+    lambda kids: st.one_of(
+        st.lists(kids, min_size=1, max_size=4), st.dictionaries(_key, kids, min_size=1, max_size=4)
+    ),
+    max_leaves=25,
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.dictionaries(_key, _tree, min_size=1, max_size=4), st.booleans())
+def test_yaml_subset_agrees_with_pyyaml_on_generated_documents(doc: dict, indent_seq: bool) -> None:
+    yaml = pytest.importorskip("yaml")
+    from trackballd.devices.evdev.librecord import parse_yaml_subset
+
+    class Dumper(yaml.SafeDumper):
+        def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+            super().increase_indent(flow, False if indent_seq else indentless)
+
+    text = yaml.dump(doc, Dumper=Dumper, default_flow_style=None, width=10**6, sort_keys=False)
+    assert _strs(_plain(parse_yaml_subset(text))) == _strs(yaml.safe_load(text)), text
