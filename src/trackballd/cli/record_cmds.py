@@ -46,15 +46,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         nargs="?",
         default=DEFAULT_RECORD_URL,
         metavar="DEVICE_URL",
-        help=f"hid://, serial://, sim:// or replay:// URL (default {DEFAULT_RECORD_URL})",
+        help=f"hid://, serial://, evdev://, sim:// or replay:// URL (default {DEFAULT_RECORD_URL})",
     )
     r.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write")
     r.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     r.add_argument(
         "--format",
-        choices=("auto", "log", "hid", "serial"),
+        choices=("auto", "log", "hid", "serial", "evemu"),
         default="auto",
-        help="auto (default): by the extension (.hid, .serialrec), else the trackballd log",
+        help="auto (default): by the extension (.hid, .serialrec, .evemu), else the trackballd "
+        "log; evemu: the events of an evdev:// device as evemu-record writes them",
     )
     r.add_argument("--config", default=None, metavar="FILE", help="config file (mappings, scene)")
     r.add_argument("--id", default=None, help="the device id to record under (default: its URL)")

@@ -4,6 +4,7 @@
     serial:///dev/ttyUSB0?protocol=auto   (also serial+socket://host:port, serial+rfc2217://...)
     sim://circle?rate=1000&seed=1 | sim://script/path/to/gesture.toml
     replay://path/to/log
+    evdev:///dev/input/eventN | evdev://VID:PID | evdev://name/<substring>  (?index=N&grab=1)
 
 Backends are imported lazily so that a machine without hidapi can still run
 the simulated device.
@@ -23,6 +24,7 @@ BACKENDS: dict[str, str] = {
     "serial": "trackballd.devices.serial.transport",
     "sim": "trackballd.devices.simulated",
     "replay": "trackballd.devices.replay",
+    "evdev": "trackballd.devices.evdev.backend",
 }
 
 

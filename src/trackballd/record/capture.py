@@ -1,11 +1,12 @@
-"""`trackballd record`: read a device and write a log, a hid-recorder file or a serialrec file.
+"""`trackballd record`: read a device and write a log, a hid-recorder, serialrec or evemu file.
 
 Raw capture needs a tap in the backend: `HidDevice` and `SerialDevice` call
 `device.raw_sink(t_ns, data)` (when set) with every raw report / chunk they
 read, before decoding it. After `open()` the device says what the file's
 header needs: HID `decoder.descriptor.data` (or `report_descriptor`),
 `info.name`, `info.vid`, `info.pid`; serial `protocol`, `line` (or the
-protocol's standard line settings), `decoder_opts`. A `RawTap` is set as the
+protocol's standard line settings), `decoder_opts`; evdev `caps` (the raw tap
+hands on each event packed as `evdev.backend.RAW_EVENT`). A `RawTap` is set as the
 sink before `open()` and keeps what arrives until the header can be written.
 
 Every writer flushes complete lines at least every 50 ms from a thread, so
@@ -36,13 +37,14 @@ from .recorder import Recorder, RecordingPipeline
 
 log = logging.getLogger(__name__)
 
-CAPTURE_FORMATS = ("auto", "log", "hid", "serial")
-_EXT_FORMAT = {".hid": "hid", ".serialrec": "serial", ".ser": "serial"}
+CAPTURE_FORMATS = ("auto", "log", "hid", "serial", "evemu")
+_EXT_FORMAT = {".hid": "hid", ".serialrec": "serial", ".ser": "serial", ".evemu": "evemu"}
+_RAW_SCHEME = {"hid": "hid", "serial": "serial", "evemu": "evdev"}
 
 
 def format_for(path: str | os.PathLike[str], requested: str = "auto") -> str:
-    """The capture format: as requested, or by the file's extension (.hid, .serialrec / .ser),
-    else the trackballd log."""
+    """The capture format: as requested, or by the file's extension (.hid, .serialrec / .ser,
+    .evemu), else the trackballd log."""
     if requested not in CAPTURE_FORMATS:
         raise DeviceError(f"unknown format {requested!r}; use one of {', '.join(CAPTURE_FORMATS)}")
     if requested != "auto":
@@ -142,11 +144,30 @@ class RawTap:
 
 def _raw_hook(dev: Device, what: str) -> None:
     if not hasattr(dev, "raw_sink"):
+        fmt = {"HID": "hid", "evdev": "evemu"}.get(what, "serial")
         raise DeviceError(
             f"this {what} backend has no raw tap (a 'raw_sink' attribute) yet, so --format "
-            f"{'hid' if what == 'HID' else 'serial'} cannot capture its bytes; record a "
-            "trackballd log (--format log) instead"
+            f"{fmt} cannot capture its bytes; record a trackballd log (--format log) instead"
         )
+
+
+def evemu_writer_for(dev: Any, path: str | os.PathLike[str], **kw: Any) -> _RawWriter:
+    """The evemu writer for an opened evdev device: its capabilities, then one E: line per
+    event (the raw tap hands on `RAW_EVENT`-packed type, code, value)."""
+    from ..devices.evdev.backend import RAW_EVENT
+    from ..devices.evdev.evemu import format_event as evemu_event
+    from ..devices.evdev.evemu import format_header as evemu_header
+
+    caps = getattr(dev, "caps", None)
+    if caps is None:
+        raise DeviceError(f"{dev.info.device_id}: the device does not say its capabilities")
+    info: DeviceInfo = dev.info
+
+    def line(t_ns: int, data: bytes) -> str:
+        return evemu_event(t_ns, *RAW_EVENT.unpack(data))
+
+    head = evemu_header(caps, [f"recorded by trackballd from {info.url or info.device_id}"])
+    return _RawWriter(path, head, line, **kw)
 
 
 def hid_writer_for(dev: Any, path: str | os.PathLike[str], **kw: Any) -> _RawWriter:
@@ -272,11 +293,13 @@ class Capture:
         self._factory = device_factory or (lambda: open_url(url, device_id=self.device_id))
         self.flush_interval_ns = flush_interval_ns
         self.autoflush = autoflush
-        if device_factory is None and self.format in ("hid", "serial"):
+        if device_factory is None and self.format in _RAW_SCHEME:
             scheme = url.split("://", 1)[0].split("+", 1)[0].lower()
-            if scheme != self.format:
+            want = _RAW_SCHEME[self.format]
+            what = "events" if want == "evdev" else "bytes"
+            if scheme != want:
                 raise DeviceError(
-                    f"--format {self.format} records the raw bytes of a {self.format}:// "
+                    f"--format {self.format} records the raw {what} of a {want}:// "
                     f"device; {url!r} has none (record a trackballd log: --format log)"
                 )
         self.tap = RawTap()
@@ -298,6 +321,8 @@ class Capture:
             _raw_hook(dev, "HID")
         elif self.format == "serial":
             _raw_hook(dev, "serial")
+        elif self.format == "evemu":
+            _raw_hook(dev, "evdev")
         if self.format != "log":
             dev.raw_sink = self.tap  # type: ignore[attr-defined]
         return dev
@@ -314,6 +339,9 @@ class Capture:
         elif self.format == "serial":
             self.raw_writer = serial_writer_for(dev, self.path, **kw)
             self.tap.start(self.raw_writer)
+        elif self.format == "evemu":
+            self.raw_writer = evemu_writer_for(dev, self.path, **kw)
+            self.tap.start(self.raw_writer)
         else:
             cfg = self.pipeline_config(dev.info)
             self.recorder = Recorder(self.path, cfg, devices=[dev.info], compact=self.compact, **kw)
@@ -328,7 +356,7 @@ class Capture:
     ) -> CaptureStats:
         first = self._make_device()
         first.open()  # fails now, with the backend's message, on a missing device
-        if self.format in ("hid", "serial") and not hasattr(first, "raw_sink"):
+        if self.format in _RAW_SCHEME and not hasattr(first, "raw_sink"):
             raise DeviceError("the device has no raw tap")
         try:
             self._start_output(first)
