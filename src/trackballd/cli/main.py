@@ -21,6 +21,7 @@ COMMANDS = (
     "trackballd.cli.view_cmds",
     "trackballd.cli.stream_cmds",
     "trackballd.cli.hid_cmds",
+    "trackballd.cli.evdev_cmds",  # after hid_cmds: adds to its devices and decode
     "trackballd.cli.sim_cmds",
     "trackballd.cli.record_cmds",
 )

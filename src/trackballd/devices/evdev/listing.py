@@ -170,12 +170,16 @@ def node_from_sysfs(
 
 def enumerate_nodes(
     *,
-    sysfs_root: str = SYSFS_INPUT,
-    dev_root: str = DEV_INPUT,
-    udev_root: str = UDEV_DATA,
+    sysfs_root: str | None = None,
+    dev_root: str | None = None,
+    udev_root: str | None = None,
     pointing_only: bool = True,
 ) -> list[EvdevNode]:
-    """Every eventN node sysfs knows, in number order (pointers only unless told)."""
+    """Every eventN node sysfs knows, in number order (pointers only unless told). The roots
+    default to the module's SYSFS_INPUT, DEV_INPUT, UDEV_DATA (read at call time)."""
+    sysfs_root = sysfs_root or SYSFS_INPUT
+    dev_root = dev_root or DEV_INPUT
+    udev_root = udev_root or UDEV_DATA
     try:
         names = [n for n in os.listdir(sysfs_root) if _EVENT.match(n)]
     except OSError:
@@ -199,6 +203,14 @@ def enumerate_nodes(
             )
         )
     return out
+
+
+def count_event_nodes(sysfs_root: str | None = None) -> int | None:
+    """How many eventN nodes sysfs has (None: no /sys/class/input at all)."""
+    try:
+        return sum(1 for n in os.listdir(sysfs_root or SYSFS_INPUT) if _EVENT.match(n))
+    except OSError:
+        return None
 
 
 def _by_id_links(dev_root: str) -> dict[str, str]:
