@@ -75,6 +75,49 @@ class MultiAxis:
     kind = "multiaxis"
 
 
+@dataclass(frozen=True, slots=True)
+class Contact:
+    """One finger on a multitouch surface: its contact (tracking) id and position, raw."""
+
+    slot: int
+    tracking_id: int
+    x: int = 0
+    y: int = 0
+    pressure: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Contacts:
+    """Every finger on a multitouch surface at one moment (touchpads, touch screens), within
+    the surface's logical range, in slot order. Not yet a `Reading`: decoders hand these to
+    a callback of their own (evdev's `on_contacts`) until the pipeline maps touch gestures
+    (controller/touch.py has the pure mapping)."""
+
+    contacts: tuple[Contact, ...] = ()
+    x_min: int = 0
+    x_max: int = 1
+    y_min: int = 0
+    y_max: int = 1
+    buttons: int = 0
+    t_ns: int = field(default=0, kw_only=True)
+    seq: int = field(default=0, kw_only=True)
+    device_id: str = field(default="", kw_only=True)
+
+    kind = "contacts"
+
+    def normalized(self) -> tuple[tuple[float, float], ...]:
+        """Each contact's (u, v) in [0, 1] of the surface (degenerate ranges give 0.5)."""
+        xr = self.x_max - self.x_min
+        yr = self.y_max - self.y_min
+        return tuple(
+            (
+                min(1.0, max(0.0, (c.x - self.x_min) / xr)) if xr else 0.5,
+                min(1.0, max(0.0, (c.y - self.y_min) / yr)) if yr else 0.5,
+            )
+            for c in self.contacts
+        )
+
+
 class Status(StrEnum):
     CONNECTED = "connected"
     STALE = "stale"

@@ -267,3 +267,88 @@ def test_any_event_stream_decodes(events: list[tuple[int, int, int]]) -> None:
             assert isinstance(r, RelativeMotion | AbsolutePosition | MultiAxis)
             if isinstance(r, AbsolutePosition):
                 assert 0.0 <= r.pressure <= 1.0
+
+
+# ----- multitouch (protocol B) ------------------------------------------------------------
+
+PAD = caps(
+    None,  # type: ignore[arg-type]
+    {BTN_LEFT, 0x145, 0x14A, 0x14D},
+    {
+        0: AbsInfo(0, 4089),
+        1: AbsInfo(0, 2811),
+        0x2F: AbsInfo(0, 4),  # ABS_MT_SLOT: 5 slots
+        0x35: AbsInfo(0, 4089),
+        0x36: AbsInfo(0, 2811),
+        0x39: AbsInfo(0, 65535),
+        0x3A: AbsInfo(0, 255),
+    },
+)
+SLOT, TID, MX, MY, MP = 0x2F, 0x39, 0x35, 0x36, 0x3A
+
+
+def test_protocol_b_slots() -> None:
+    # the sequence of Documentation/input/multi-touch-protocol.rst, "Protocol Example B"
+    frames: list = []
+    dec = EvdevDecoder(PAD, on_contacts=frames.append)
+    run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, 45), (EV_ABS, MX, 100), (EV_ABS, MY, 200)])
+    run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, TID, 46), (EV_ABS, MX, 300), (EV_ABS, MY, 400), SYN])
+    run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, MX, 110), SYN])  # slot 0 moves: slot 1 unchanged
+    run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, TID, -1), SYN])  # slot 1 lifts
+    run(dec, [(EV_ABS, MX, 999), SYN])  # values of an empty slot: not a contact
+    run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, -1), SYN])
+    got = [[(c.slot, c.tracking_id, c.x, c.y) for c in f.contacts] for f in frames]
+    assert got == [
+        [(0, 45, 100, 200), (1, 46, 300, 400)],
+        [(0, 45, 110, 200), (1, 46, 300, 400)],
+        [(0, 45, 110, 200)],
+        [(0, 45, 110, 200)],
+        [],
+    ]
+    f = frames[0]
+    assert (f.x_max, f.y_max) == (4089, 2811)
+    assert f.normalized()[1] == (300 / 4089, 400 / 2811)
+    assert f.kind == "contacts"
+
+
+def test_mt_slot_values_do_not_leak_into_single_touch_axes() -> None:
+    dec = EvdevDecoder(PAD)
+    out = run(dec, [(EV_KEY, 0x14A, 1), (EV_KEY, 0x145, 1), (EV_ABS, 0, 7), (EV_ABS, MX, 7), SYN])
+    out += run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, MX, 7), SYN])  # same value, another slot
+    assert [(r.x, r.touching) for r in out] == [(7, True)]
+
+
+def test_mt_resync_after_syn_dropped() -> None:
+    frames: list = []
+    kernel = KernelState(
+        keys=frozenset({0x14A, 0x14D}),
+        abs={SLOT: 1, 0: 50},
+        slots={TID: (7, 8, -1, -1, -1), MX: (10, 20, 0, 0, 0), MY: (1, 2, 0, 0, 0)},
+    )
+    dec = EvdevDecoder(PAD, state=lambda: kernel, on_contacts=frames.append)
+    run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, 5), (EV_ABS, MX, 1), SYN])
+    run(dec, [DROPPED, (EV_ABS, TID, 99), SYN])
+    assert [(c.tracking_id, c.x, c.y) for c in frames[-1].contacts] == [(7, 10, 1), (8, 20, 2)]
+    run(dec, [(EV_ABS, MX, 25), SYN])  # the current slot came from the kernel too (1)
+    assert [c.x for c in frames[-1].contacts] == [10, 25]
+
+
+@given(
+    st.lists(
+        st.tuples(st.sampled_from([SLOT, TID, MX, MY, MP, 0, 1]), st.integers(-3, 9)), max_size=80
+    )
+)
+def test_contacts_are_the_occupied_slots(events: list[tuple[int, int]]) -> None:
+    frames: list = []
+    dec = EvdevDecoder(PAD, on_contacts=frames.append)
+    slot, tids = 0, [-1] * 5  # an independent model of protocol B's slot state
+    for code, v in events:
+        dec.feed(EV_ABS, code, v, 0)
+        if code == SLOT:
+            slot = v
+        elif code == TID and 0 <= slot < 5:
+            tids[slot] = v
+    dec.feed(EV_ABS, MX, 12345, 0)  # make the frame dirty if a slot is selected
+    dec.feed(0, 0, 0, 0)
+    want = [(s, t) for s, t in enumerate(tids) if t >= 0]
+    assert [(c.slot, c.tracking_id) for c in dec.contacts().contacts] == want

@@ -364,3 +364,19 @@ def test_yaml_subset_agrees_with_pyyaml_on_generated_documents(doc: dict, indent
 
     text = yaml.dump(doc, Dumper=Dumper, default_flow_style=None, width=10**6, sort_keys=False)
     assert _strs(_plain(parse_yaml_subset(text))) == _strs(yaml.safe_load(text)), text
+
+
+def test_real_touchpad_multitouch_slots() -> None:
+    from trackballd.devices.evdev.decoder import EvdevDecoder
+
+    [rec] = parse_libinput_record(SYNAPTICS.read_text())
+    frames: list = []
+    dec = EvdevDecoder(rec.caps, on_contacts=frames.append)
+    for e in rec.events:
+        dec.feed(e.type, e.code, e.value, e.t_ns)
+    got = [
+        [(c.slot, c.tracking_id, c.x, c.y, round(c.pressure * 255)) for c in f.contacts]
+        for f in frames
+    ]
+    assert got == [[(0, 1420, 1218, 1922, 47)], [(0, 1420, 1330, 1928, 46)]]
+    assert frames[1].t_ns == 11_879_000

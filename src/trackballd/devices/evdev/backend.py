@@ -33,8 +33,9 @@ from urllib.parse import unquote
 from ...errors import DeviceError, DeviceLost, UnsupportedDevice
 from ..readings import DeviceInfo, Reading
 from ..urls import DeviceURL, url_flag
+from . import codes as C
 from .caps import KIND_NONE, AbsInfo, Capabilities, KernelState
-from .decoder import EvdevDecoder
+from .decoder import MAX_SLOTS, MT_AXES, EvdevDecoder
 from .listing import EvdevNode, enumerate_nodes, udev_rule_line
 
 log = logging.getLogger(__name__)
@@ -45,6 +46,18 @@ EVIOCGRAB = 0x40044590
 EVIOCSCLOCKID = 0x400445A0
 CLOCK_MONOTONIC = 1
 RAW_EVENT = struct.Struct("<HHi")  # what the raw tap hands on: type, code, value
+
+
+def eviocgmtslots(length: int) -> int:
+    """EVIOCGMTSLOTS(len): _IOC(_IOC_READ, 'E', 0x0a, len)."""
+    return (2 << 30) | (length << 16) | (ord("E") << 8) | 0x0A
+
+
+def read_mt_slots(fd: int, code: int, n_slots: int) -> tuple[int, ...]:
+    """One multitouch axis's value in every slot (struct input_mt_request_layout)."""
+    buf = bytearray(struct.pack("I", code) + bytes(4 * n_slots))
+    fcntl.ioctl(fd, eviocgmtslots(len(buf)), buf)
+    return struct.unpack_from(f"{n_slots}i", buf, 4)
 
 
 def ioctl_int(fd: int, request: int, value: int) -> None:
@@ -290,13 +303,24 @@ class EvdevDevice:
         dev = self.dev
         if dev is None:
             return KernelState()
-        axes = self.caps.absinfo if self.caps is not None else {}
+        caps = self.caps
+        axes = caps.absinfo if caps is not None else {}
         try:
             keys = frozenset(int(k) for k in dev.active_keys())
             ab = {c: int(dev.absinfo(c)[0]) for c in axes}
         except OSError as e:
             raise DeviceLost(f"{self.device_id}: {e.strerror or e}") from None
-        return KernelState(keys, ab)
+        slots: dict[int, tuple[int, ...]] = {}
+        if caps is not None and caps.multitouch:
+            n = min(MAX_SLOTS, caps.absinfo[C.ABS_MT_SLOT].maximum + 1)
+            for a in MT_AXES:
+                if a in axes:
+                    try:
+                        slots[a] = read_mt_slots(dev.fd, a, n)
+                    except OSError as e:  # not fatal: the slots resync as contacts move
+                        log.debug("%s: EVIOCGMTSLOTS: %s", self.device_id, e.strerror)
+                        break
+        return KernelState(keys, ab, slots)
 
     def read(self, timeout_s: float) -> list[Reading]:
         dev, decoder = self.dev, self.decoder

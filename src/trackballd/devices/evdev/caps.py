@@ -66,6 +66,8 @@ class KernelState:
 
     keys: frozenset[int] = frozenset()
     abs: Mapping[int, int] = field(default_factory=dict)
+    slots: Mapping[int, tuple[int, ...]] = field(default_factory=dict)
+    """Per multitouch axis (ABS_MT_*), its value in each slot (EVIOCGMTSLOTS)."""
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,12 @@ What a frame (the events up to a SYN_REPORT) gives:
   (raw, as hidraw gives them; spacenavd maps them to -500..500 by the absinfo range), REL axes
   count only in their own frame (the kernel drops zero REL events, so an absent axis is 0).
 
+* multitouch (protocol B: ABS_MT_SLOT selects a slot, ABS_MT_TRACKING_ID -1 empties it,
+  ABS_MT_POSITION_X/Y and ABS_MT_PRESSURE set its values): the slots are tracked, and a
+  `Contacts` value (every occupied slot, with the ABS_MT_POSITION ranges) goes to
+  `on_contacts` at each frame that changed a slot or a button. The readings above are
+  unchanged by it (a touchpad still gives its single-touch `AbsolutePosition`).
+
 Buttons: `caps.button_bit` (BTN_LEFT bit 0, BTN_RIGHT bit 1, BTN_MIDDLE bit 2, ...; a 3D
 mouse's BTN_0 bit 0), as state: a frame without key events keeps them.
 
@@ -34,7 +40,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterable
 
-from ..readings import AbsolutePosition, MultiAxis, Reading, RelativeMotion
+from ..readings import AbsolutePosition, Contact, Contacts, MultiAxis, Reading, RelativeMotion
 from . import codes as C
 from .caps import (
     KIND_ABSOLUTE,
@@ -53,6 +59,8 @@ Event = tuple[int, int, int, int]
 """(type, code, value, t_ns)."""
 
 _ABS_WATCHED = frozenset({C.ABS_X, C.ABS_Y, C.ABS_PRESSURE})
+MT_AXES = (C.ABS_MT_TRACKING_ID, C.ABS_MT_POSITION_X, C.ABS_MT_POSITION_Y, C.ABS_MT_PRESSURE)
+MAX_SLOTS = 64  # more than any device has; a bogus absinfo cannot make the decoder huge
 
 
 def _notches(acc: int) -> tuple[int, int]:
@@ -71,6 +79,7 @@ class EvdevDecoder:
         *,
         device_id: str = "",
         state: Callable[[], KernelState] | None = None,
+        on_contacts: Callable[[Contacts], None] | None = None,
     ) -> None:
         self.caps = caps
         self.kind = caps.kind
@@ -93,6 +102,18 @@ class EvdevDecoder:
         self._y_range = self._range(C.ABS_Y)
         p = caps.absinfo.get(C.ABS_PRESSURE)
         self._p_range = (p.minimum, p.maximum) if p is not None else None
+        # multitouch slots: per MT axis, its value in each slot
+        self.on_contacts = on_contacts
+        sl = caps.absinfo.get(C.ABS_MT_SLOT)
+        self._n_slots = min(MAX_SLOTS, sl.maximum + 1) if sl is not None and caps.multitouch else 0
+        self._slot = sl.value if sl is not None else 0
+        self._mt: dict[int, list[int]] = {
+            a: [-1 if a == C.ABS_MT_TRACKING_ID else 0] * self._n_slots for a in MT_AXES
+        }
+        self._mt_range = (self._range(C.ABS_MT_POSITION_X), self._range(C.ABS_MT_POSITION_Y))
+        mp = caps.absinfo.get(C.ABS_MT_PRESSURE)
+        self._mt_p_range = (mp.minimum, mp.maximum) if mp is not None else None
+        self._mt_dirty = False
         # the frame being collected
         self._rel = [0] * C.REL_CNT
         self._moved = False
@@ -171,6 +192,12 @@ class EvdevDecoder:
                 else:
                     self.keys.discard(code)
                 self._keys_changed = True
+        elif ev_type == C.EV_ABS and self._n_slots and (code == C.ABS_MT_SLOT or code in self._mt):
+            if code == C.ABS_MT_SLOT:
+                self._slot = value
+            elif 0 <= self._slot < self._n_slots and self._mt[code][self._slot] != value:
+                self._mt[code][self._slot] = value
+                self._mt_dirty = True
         elif ev_type == C.EV_ABS and self.abs.get(code) != value:
             self.abs[code] = value
             if code in _ABS_WATCHED or (self._multiaxis and code in SIX_AXES):
@@ -179,7 +206,7 @@ class EvdevDecoder:
 
     def _clear(self) -> None:
         self._rel = [0] * C.REL_CNT
-        self._moved = self._dirty = self._keys_changed = False
+        self._moved = self._dirty = self._keys_changed = self._mt_dirty = False
 
     def _resync(self, t_ns: int) -> list[Reading]:
         """The SYN_REPORT that ends a dropped stretch: take the kernel's state."""
@@ -198,11 +225,28 @@ class EvdevDecoder:
         )
         self.keys = keys
         self.abs.update(st.abs)
+        changed_mt = self._resync_slots(st)
         self._keys_changed = changed_keys
         self._dirty = changed_abs
-        if not (changed_keys or changed_abs):
+        self._mt_dirty = changed_mt
+        if not (changed_keys or changed_abs or changed_mt):
             return []
         return self._frame(t_ns)
+
+    def _resync_slots(self, st: KernelState) -> bool:
+        if not self._n_slots:
+            return False
+        self._slot = st.abs.get(C.ABS_MT_SLOT, self._slot)
+        changed = False
+        for a, values in st.slots.items():
+            cur = self._mt.get(a)
+            if cur is None:
+                continue
+            new = list(values[: self._n_slots]) + cur[len(values) :]
+            if new != cur:
+                self._mt[a] = new
+                changed = True
+        return changed
 
     # -- frames --------------------------------------------------------------------
     def _wheels(self) -> tuple[int, int]:
@@ -221,6 +265,8 @@ class EvdevDecoder:
 
     def _frame(self, t_ns: int) -> list[Reading]:
         self.frames += 1
+        if self.on_contacts is not None and (self._mt_dirty or self._keys_changed):
+            self.on_contacts(self.contacts(t_ns))
         if not (self._moved or self._dirty or self._keys_changed):
             return []  # e.g. a frame of MSC_SCAN / MSC_TIMESTAMP or of MT axes only
         r = self._rel
@@ -279,6 +325,29 @@ class EvdevDecoder:
                 device_id=self.device_id,
             )
         ]
+
+    def contacts(self, t_ns: int = 0) -> Contacts:
+        """The occupied multitouch slots now."""
+        tid = self._mt[C.ABS_MT_TRACKING_ID]
+        xs, ys, ps = (self._mt[a] for a in MT_AXES[1:])
+        lo, hi = self._mt_p_range or (0, 0)
+        out = []
+        for s in range(self._n_slots):
+            if tid[s] < 0:
+                continue
+            p = min(1.0, max(0.0, (ps[s] - lo) / (hi - lo))) if hi > lo else 0.0
+            out.append(Contact(s, tid[s], xs[s], ys[s], p))
+        (x0, x1), (y0, y1) = self._mt_range
+        return Contacts(
+            tuple(out),
+            x0,
+            x1,
+            y0,
+            y1,
+            self._button_mask(),
+            t_ns=t_ns,
+            device_id=self.device_id,
+        )
 
     @property
     def multiaxis_relative(self) -> bool:
