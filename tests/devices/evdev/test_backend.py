@@ -365,3 +365,18 @@ def test_recording_an_evdev_device_writes_evemu(tmp_path: Path) -> None:
     assert out.read_text().startswith(
         "# EVEMU 1.3\n# recorded by trackballd from evdev:///dev/input/event3\n"
     )
+
+
+def test_read_drains_more_than_one_kernel_read() -> None:
+    class Chunked(FakeInputDevice):
+        def read(self):  # 64 events a call, as python-evdev's device_read_many
+            if not self.queue:
+                raise BlockingIOError
+            q, self.queue = self.queue[:64], self.queue[64:]
+            yield from q
+
+    fake = Chunked("/dev/input/event3", MOUSE_CAPS)
+    dev = make("evdev:///dev/input/event3", {fake.path: fake})
+    dev.open()
+    fake.push(*[(2, 0, 1), (0, 0, 0)] * 500)
+    assert sum(r.dx for r in dev.read(1.0)) == 500

@@ -45,6 +45,7 @@ URL_OPTIONS = ("index", "grab")
 EVIOCGRAB = 0x40044590
 EVIOCSCLOCKID = 0x400445A0
 CLOCK_MONOTONIC = 1
+MAX_READS = 256  # x 64 events: what one read() drains at most
 RAW_EVENT = struct.Struct("<HHi")  # what the raw tap hands on: type, code, value
 
 
@@ -336,13 +337,16 @@ class EvdevDevice:
         sink = self.raw_sink
         try:
             now = time.monotonic_ns() if self._restamp else 0
-            for ev in dev.read():
-                t_ns = now or ev.sec * 1_000_000_000 + ev.usec * 1000
-                if sink is not None:
-                    sink(t_ns, RAW_EVENT.pack(ev.type, ev.code, ev.value))
-                for r in decoder.feed(ev.type, ev.code, ev.value, t_ns):
-                    self._seq += 1
-                    out.append(replace(r, seq=self._seq))
+            # python-evdev reads 64 events a call: drain what is pending (a fast device
+            # must not fall behind, PySpaceMouse #57), up to MAX_READS calls
+            for _ in range(MAX_READS):
+                for ev in dev.read():
+                    t_ns = now or ev.sec * 1_000_000_000 + ev.usec * 1000
+                    if sink is not None:
+                        sink(t_ns, RAW_EVENT.pack(ev.type, ev.code, ev.value))
+                    for r in decoder.feed(ev.type, ev.code, ev.value, t_ns):
+                        self._seq += 1
+                        out.append(replace(r, seq=self._seq))
         except BlockingIOError:
             pass
         except OSError as e:
