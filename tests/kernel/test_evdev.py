@@ -1,0 +1,177 @@
+"""The evdev backend on a real kernel: hid-core -> hid-input -> evdev -> python-evdev -> ours.
+
+A uhid boot mouse with a wheel gets an /dev/input/eventN node from hid-input. Through it:
+the readings are what the hidraw decoder makes of the same reports (hi-res wheel events
+counted once); `?grab=1` hides the device from a second reader while held and gives it
+everything after (also when the holder is killed with SIGKILL: the kernel drops a grab
+with its fd); an overflowed evdev buffer (SYN_DROPPED) loses the motion but not the
+release of a button, which the backend re-reads with EVIOCGKEY; `trackballd devices`
+lists the node.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from trackballd.devices.evdev.backend import EvdevDevice
+from trackballd.devices.hid.decoder import BOOT_MOUSE_DESCRIPTOR, HidDecoder
+from trackballd.devices.readings import RelativeMotion
+from trackballd.devices.urls import open_url
+from trackballd.errors import DeviceError
+
+TRACKBALLD = str(Path(sys.executable).with_name("trackballd"))
+INPUT_EVENT = struct.Struct("llHHi")  # struct input_event on this ABI
+EV_SYN, EV_KEY, EV_REL, SYN_DROPPED = 0, 1, 2, 3
+
+
+def report(buttons: int = 0, dx: int = 0, dy: int = 0, wheel: int = 0) -> bytes:
+    return bytes([buttons, dx & 0xFF, dy & 0xFF, wheel & 0xFF])
+
+
+def mouse(make_uhid, pid: int):
+    dev = make_uhid(BOOT_MOUSE_DESCRIPTOR, vid=0x1209, pid=pid, name=f"trackballd evdev {pid:04x}")
+    nodes = dev.create()
+    assert nodes.events, f"hid-input made no event node ({nodes})"
+    return dev, nodes.events[0]
+
+
+def read_until(d: EvdevDevice, n: int, tries: int = 200) -> list[RelativeMotion]:
+    out: list[RelativeMotion] = []
+    for _ in range(tries):
+        out += [r for r in d.read(0.2) if isinstance(r, RelativeMotion)]
+        if len(out) >= n:
+            break
+    return out
+
+
+def pending(fd: int) -> list[tuple[int, int, int]]:
+    """(type, code, value) of every event a plain reader of the node has waiting."""
+    out = []
+    while select.select([fd], [], [], 0)[0]:
+        data = os.read(fd, INPUT_EVENT.size * 64)
+        for i in range(0, len(data), INPUT_EVENT.size):
+            _s, _us, t, c, v = INPUT_EVENT.unpack_from(data, i)
+            out.append((t, c, v))
+    return out
+
+
+def test_readings_agree_with_the_hidraw_decoder(make_uhid) -> None:
+    dev, node = mouse(make_uhid, 0x0E01)
+    sent = [
+        report(dx=5, dy=-3),
+        report(buttons=1, dx=1),
+        report(buttons=1 | 4, wheel=1),
+        report(buttons=4, wheel=-2, dy=7),
+        report(buttons=0b10000),  # button 5: BTN_EXTRA, bit 4
+        report(),
+    ]
+    hid = HidDecoder.boot_mouse()
+    want = [(r.dx, r.dy, r.wheel, r.buttons) for rep in sent for r in hid.feed(rep, 0)]
+    with open_url(f"evdev://{node}") as d:
+        assert isinstance(d, EvdevDevice) and d.caps is not None
+        # hid-input gives a generic wheel REL_WHEEL_HI_RES too: both are there
+        assert {8, 11} <= d.caps.codes[EV_REL]
+        for rep in sent:
+            dev.send(rep)
+        got = [(r.dx, r.dy, r.wheel, r.buttons) for r in read_until(d, len(want))]
+    assert got == want
+
+
+def test_grab_hides_the_device_until_released(make_uhid) -> None:
+    dev, node = mouse(make_uhid, 0x0E02)
+    other = os.open(node, os.O_RDONLY | os.O_NONBLOCK)  # the desktop, say
+    try:
+        grabbed = open_url(f"evdev://{node}?grab=1")
+        assert isinstance(grabbed, EvdevDevice)
+        grabbed.open()
+        assert grabbed.grabbed
+        # a second grab is refused with a clear message
+        second = open_url(f"evdev://{node}?grab=1")
+        with pytest.raises(DeviceError, match="grabbed by another program"):
+            second.open()
+        dev.send(report(dx=9))
+        assert [r.dx for r in read_until(grabbed, 1)] == [9]
+        assert pending(other) == []  # delivered to the grabber only
+        grabbed.close()
+        dev.send(report(dx=4))
+        events = []
+        for _ in range(50):
+            events += pending(other)
+            if (EV_SYN, 0, 0) in events:
+                break
+            select.select([other], [], [], 0.2)
+        assert (EV_REL, 0, 4) in events
+    finally:
+        os.close(other)
+
+
+def test_sigkill_releases_the_grab(make_uhid) -> None:
+    dev, node = mouse(make_uhid, 0x0E03)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from trackballd.devices.urls import open_url\n"
+            f"d = open_url('evdev://{node}?grab=1'); d.open(); print('grabbed', flush=True)\n"
+            "sys.stdin.read()",
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    other = os.open(node, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "grabbed"
+        dev.send(report(dx=3))
+        assert select.select([other], [], [], 1.0)[0] == []  # held: nothing for us
+        holder.send_signal(signal.SIGKILL)
+        holder.wait(timeout=60)
+        dev.send(report(dx=6))
+        assert select.select([other], [], [], 10.0)[0], "no events after the holder died"
+        assert (EV_REL, 0, 6) in pending(other)
+    finally:
+        os.close(other)
+        if holder.poll() is None:
+            holder.kill()
+
+
+def test_syn_dropped_resyncs_a_button_released_in_the_gap(make_uhid) -> None:
+    dev, node = mouse(make_uhid, 0x0E04)
+    with open_url(f"evdev://{node}") as d:
+        assert isinstance(d, EvdevDevice) and d.decoder is not None
+        dev.send(report(buttons=1))
+        assert [r.buttons for r in read_until(d, 1)] == [1]
+        # nobody reads: the release, then far more motion than evdev's client buffer holds
+        dev.send(report(buttons=0))
+        for _ in range(600):
+            dev.send(report(dx=1))
+        readings = read_until(d, 10**9, tries=20)
+        assert d.decoder.dropped >= 1
+        # the release itself was thrown away by the kernel; EVIOCGKEY says it is up
+        assert readings and readings[-1].buttons == 0
+        assert d.decoder.resyncs >= 1
+        assert sum(r.dx for r in readings) < 600  # motion in the gap is lost
+        dev.send(report(dx=2))
+        assert [(r.dx, r.buttons) for r in read_until(d, 1)] == [(2, 0)]
+
+
+def test_devices_lists_the_evdev_node(make_uhid) -> None:
+    _dev, node = mouse(make_uhid, 0x0E05)
+    out = subprocess.run(
+        [TRACKBALLD, "devices", "--json", "--probe-grab"],
+        capture_output=True, text=True, timeout=300, check=True,
+    ).stdout  # fmt: skip
+    rows = [json.loads(x) for x in out.splitlines() if '"backend": "evdev"' in x]
+    row = next(r for r in rows if r["path"] == node)
+    assert (row["vid"], row["pid"], row["kind"]) == ("1209", "0e05", "relative")
+    assert row["url"] == "evdev://1209:0e05" and row["can_open"] and row["grab"] == "yes"
+    assert row["driver"] == "hid-generic"
