@@ -175,3 +175,116 @@ def test_devices_lists_the_evdev_node(make_uhid) -> None:
     assert (row["vid"], row["pid"], row["kind"]) == ("1209", "0e05", "relative")
     assert row["url"] == "evdev://1209:0e05" and row["can_open"] and row["grab"] == "yes"
     assert row["driver"] == "hid-generic"
+
+
+# ----- the same device through hidraw's decoder and through evdev ---------------------------
+
+
+def _pack(report, values: dict[int, int]) -> bytes:
+    """One input report with the given usage values (others 0): the bits hid-core reads."""
+    from trackballd.devices.hid import usages as U
+
+    bits = 0
+    for f in report.fields:
+        if f.is_constant or not f.is_variable:
+            continue
+        for i in range(f.count):
+            u = f.usage_at(i)
+            v = values.get(u, 0)
+            if U.page_of(u) == U.PAGE_BUTTON:
+                v = values.get(U.PAGE_BUTTON << 16, 0) >> (U.id_of(u) - 1) & 1
+            v = max(f.logical_min, min(f.logical_max, v))
+            bits |= (v & ((1 << f.size) - 1)) << (f.bit_offset + i * f.size)
+    payload = bits.to_bytes(report.byte_size, "little")
+    return (bytes([report.report_id]) + payload) if report.report_id else payload
+
+
+def _relative_mice():
+    from trackballd.devices.hid import backend as B
+
+    from .conftest import data_files, kernel_ids
+
+    out = []
+    for f in data_files("descriptors", "recordings"):
+        vid, pid = kernel_ids(f)
+        if (
+            B._classify_bytes(f.device.descriptor, B.HidEntry(path="", vid=vid, pid=pid)).kind
+            == "relative"
+        ):
+            out.append(f)
+    return out
+
+
+MOTION = [  # (buttons, dx, dy, wheel, pan)
+    (0, 5, -3, 0, 0),
+    (1, 1, 0, 0, 0),
+    (1, 0, 0, 1, 0),
+    (0b101, -7, 2, 0, 0),
+    (0b100, 0, 0, -1, 0),
+    (0, 0, 0, 0, 1),
+    (0b10, 3, 3, 0, -1),
+    (0, 0, 0, 0, 0),
+]
+
+
+# Where a kernel driver other than hid-generic binds, evdev shows its fixes and hidraw does
+# not: seen here, hid-lenovo keeps the ThinkPad Compact keyboard's middle button to itself
+# and turns middle-button + TrackPoint motion into scrolling.
+DIVERGES = {"lenovo_thinkpad_compact_usb_kbd_trackpoint_17ef_6047.rdesc": "lenovo"}
+
+
+@pytest.mark.parametrize("f", _relative_mice(), ids=lambda f: f.id)
+def test_hidraw_and_evdev_agree(make_uhid, f) -> None:
+    from trackballd.devices.hid import usages as U
+    from trackballd.devices.hid.descriptor import ReportDescriptor
+
+    desc = ReportDescriptor.from_bytes(f.device.descriptor)
+    mouse_reports = [
+        r
+        for r in desc.input_reports.values()
+        if any(fl.is_relative and U.GD_X in fl.usages for fl in r.fields)
+    ]
+    assert mouse_reports, f"{f.id}: no relative X report"
+    rep = mouse_reports[0]
+    reports = [
+        _pack(
+            rep,
+            {U.PAGE_BUTTON << 16: b, U.GD_X: dx, U.GD_Y: dy, U.GD_WHEEL: w, U.CONSUMER_AC_PAN: p},
+        )
+        for b, dx, dy, w, p in MOTION
+    ]
+    ref = HidDecoder(desc)
+    offline, last = [], None
+    for r in reports:
+        for x in ref.feed(r, 0):
+            key = (x.dx, x.dy, x.wheel, x.hwheel, x.buttons)
+            # evdev sends nothing for a report that changes nothing
+            if key[:4] != (0, 0, 0, 0) or last is None or key[4] != last:
+                offline.append(key)
+            last = key[4]
+    uh = make_uhid(f)
+    nodes = uh.create()
+    event_nodes = [n for n in nodes.events]
+    got: list = []
+    for node in event_nodes:
+        d = open_url(f"evdev://{node}")
+        try:
+            d.open()
+        except Exception:  # a keyboard or consumer-control node of the same device
+            continue
+        with d:
+            for r in reports:
+                uh.send(r)
+            got = [
+                (x.dx, x.dy, x.wheel, x.hwheel, x.buttons)
+                for x in read_until(d, len(offline), tries=30)
+            ]
+        if got:
+            break
+    print(f"{f.id}: driver {nodes.driver}; hidraw {offline}; evdev {got}")
+    if f.id in DIVERGES:
+        assert nodes.driver == DIVERGES[f.id] and got and got != offline
+        assert all(b & 0b100 == 0 for *_, b in got)  # the middle button stays in the driver
+        return
+    assert nodes.driver == "hid-generic", f"{f.id}: a new special driver, {nodes.driver}"
+    assert got == offline, f"{f.id} (driver {nodes.driver})"

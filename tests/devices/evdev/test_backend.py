@@ -317,7 +317,7 @@ def test_enumerate_from_sysfs(sysfs: Path) -> None:
     assert (logi.vidpid, logi.caps.name, logi.caps.bus) == ("046d:c52b", "Logitech USB Receiver", 3)
     assert logi.caps.kind == "relative" and "wheel (hi-res)" in logi.caps.summary()
     assert logi.udev_kinds == ["ID_INPUT_MOUSE"]
-    assert a4.driver == "a4tech" and not logi.has_fixup_driver
+    assert a4.driver == "a4tech" and a4.has_fixup_driver and logi.has_fixup_driver
     assert [n.event for n in nodes(sysfs, pointing_only=False)] == ["event0", "event2", "event10"]
     assert "uaccess" in listing.udev_rule_line(logi) and '"046d"' in listing.udev_rule_line(logi)
 

@@ -81,7 +81,7 @@ def test_devices_lists_evdev_nodes(
         "A4Tech PS/2+USB Mouse",
         ("0003", "09da", "0006", "0110"),
         {"ev": "17", "key": "1f0000 0 0 0 0", "rel": "143"},
-        driver="hid-a4tech",
+        driver="a4tech",
     )
     (tmp_path / "dev" / "event9").chmod(0)
     monkeypatch.setattr(listing, "SYSFS_INPUT", str(tmp_path / "sys"))
@@ -92,7 +92,7 @@ def test_devices_lists_evdev_nodes(
     assert "2 evdev nodes:" in out
     assert "url:    evdev://047d:1020" in out
     assert "kind:   relative, wheel, hwheel, 4 buttons  [udev: ID_INPUT_MOUSE]" in out
-    assert "the kernel's hid-a4tech driver fixes this device's reports" in out
+    assert "the kernel's a4tech driver fixes this device's reports" in out
     import os
 
     if os.geteuid() != 0:  # root reads a mode-0 file anyway
@@ -100,4 +100,4 @@ def test_devices_lists_evdev_nodes(
     assert main(["devices", "--json"]) == 0
     rows = [json.loads(x) for x in capsys.readouterr().out.splitlines() if '"evdev"' in x]
     assert [r["path"].rsplit("/", 1)[1] for r in rows] == ["event4", "event9"]
-    assert rows[1]["driver"] == "hid-a4tech"
+    assert rows[1]["driver"] == "a4tech"

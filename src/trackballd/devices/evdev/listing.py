@@ -28,16 +28,24 @@ UDEV_DATA = "/run/udev/data"
 UDEV_RULE_PATH = "config/70-trackballd.rules"
 HID_BUSES = (0x03, 0x05, 0x18)  # USB, Bluetooth, I2C: the buses hidraw nodes come from
 
-# the HID drivers that rewrite what a device sends before evdev (hidraw sees it unfixed)
-FIXUP_DRIVERS = (
-    "hid-a4tech",
-    "hid-kye",
-    "hid-logitech-dj",
-    "hid-logitech-hidpp",
-    "hid-apple",
-    "hid-magicmouse",
-    "hid-microsoft",
-    "hid-multitouch",
+# HID drivers that change what a pointing device sends before evdev sees it (hidraw sees
+# it unfixed), by their sysfs names (the `name` of their struct hid_driver): hid-a4tech,
+# hid-kye, hid-logitech-dj, hid-logitech-hidpp, hid-apple, hid-magicmouse, hid-microsoft,
+# hid-lenovo (the TrackPoint keyboards' middle-button scrolling, seen on a real kernel:
+# tests/kernel/test_evdev.py), hid-multitouch (touchpads: contacts come as MT slots)
+FIXUP_DRIVERS = frozenset(
+    {
+        "a4tech",
+        "kye",
+        "logitech-djreceiver",
+        "logitech-djdevice",
+        "logitech-hidpp-device",
+        "apple",
+        "magicmouse",
+        "microsoft",
+        "lenovo",
+        "hid-multitouch",
+    }
 )
 _EVENT = re.compile(r"^event(\d+)$")
 _UDEV_KINDS = (
