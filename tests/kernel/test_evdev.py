@@ -288,3 +288,60 @@ def test_hidraw_and_evdev_agree(make_uhid, f) -> None:
         return
     assert nodes.driver == "hid-generic", f"{f.id}: a new special driver, {nodes.driver}"
     assert got == offline, f"{f.id} (driver {nodes.driver})"
+
+
+# ----- multitouch: hid-multitouch's slots ---------------------------------------------------
+
+# (the Anton touchpad's recording is all relative-mode reports: no contacts to compare)
+TOUCHPADS = ["synaptics_touchpad_06cb_7f28_lenovo_legion5.hid"]
+
+
+@pytest.mark.parametrize("name", TOUCHPADS)
+def test_touchpad_reports_become_contacts(make_uhid, name: str) -> None:
+    """A precision touchpad's recorded reports through hid-multitouch: protocol-B slots, read
+    into `Contacts`; each finger position the hidraw decoder finds is a contact position."""
+    from trackballd.devices.hid.descriptor import ReportDescriptor
+    from trackballd.devices.readings import AbsolutePosition
+
+    from .conftest import data_files
+
+    (f,) = [x for x in data_files("recordings", suffixes=(".hid",)) if x.id == name]
+    reports = [ev.data + bytes(ev.declared_len - len(ev.data)) for ev in f.device.events]
+    ref = HidDecoder(ReportDescriptor.from_bytes(f.device.descriptor))
+    touches = []
+    for r in reports:
+        try:
+            out = ref.feed(r, 0)
+        except Exception:
+            continue
+        touches += [(x.x, x.y) for x in out if isinstance(x, AbsolutePosition) and x.touching]
+    uh = make_uhid(f)
+    nodes = uh.create()
+    assert nodes.driver == "hid-multitouch", nodes
+    frames: list = []
+    for node in nodes.events:
+        d = open_url(f"evdev://{node}")
+        try:
+            d.open()
+        except Exception:
+            continue
+        assert isinstance(d, EvdevDevice) and d.caps is not None and d.decoder is not None
+        if not d.caps.multitouch:
+            d.close()
+            continue
+        d.decoder.on_contacts = frames.append
+        with d:
+            for r in reports:
+                uh.send(r)
+                d.read(0.05)
+            for _ in range(20):
+                if not d.read(0.2) and frames:
+                    break
+        break
+    positions = {(c.x, c.y) for fr in frames for c in fr.contacts}
+    print(
+        f"{name}: {len(frames)} frames, {len(touches)} hidraw touches, max fingers "
+        f"{max((len(fr.contacts) for fr in frames), default=0)}"
+    )
+    assert frames, "no multitouch frames"
+    assert touches and set(touches) <= positions, sorted(set(touches) - positions)[:5]
