@@ -7,14 +7,17 @@ pkgs=(xvfb xauth libegl1 libgl1-mesa-dri libglx-mesa0 libspnav0 libspnav-dev gcc
   # python-evdev's C extension builds against the kernel's input headers
   linux-libc-dev
   # the kernel tier (make test-kernel): a real kernel under QEMU, booted from a busybox initramfs
-  qemu-system-x86 linux-image-amd64 busybox-static)
+  qemu-system-x86 linux-image-amd64 busybox-static
+  # the web page's browser tests (tests/viewer/test_web_page_browser.py), driven by
+  # Playwright with this system browser (Playwright never downloads one here)
+  chromium)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 ((${#missing[@]} == 0)) && exit 0
 if [ "$(id -u)" != 0 ] || ! command -v apt-get >/dev/null; then
-  echo "bootstrap-system: missing ${missing[*]} (not root or no apt-get); GL/X/spnav/kernel tests will skip" >&2
+  echo "bootstrap-system: missing ${missing[*]} (not root or no apt-get); GL/X/spnav/kernel/browser tests will skip" >&2
   exit 0
 fi
 echo "bootstrap-system: installing ${missing[*]}" >&2
