@@ -345,3 +345,38 @@ def test_touchpad_reports_become_contacts(make_uhid, name: str) -> None:
     )
     assert frames, "no multitouch frames"
     assert touches and set(touches) <= positions, sorted(set(touches) - positions)[:5]
+
+
+# ----- the evdev udev rule, through udev's own rules engine (as tests/kernel/test_udev.py) --
+
+
+def test_evdev_rule_grants_a_mouse_node_and_never_a_keyboard(make_uhid) -> None:
+    import shutil
+
+    from .conftest import data_files
+    from .test_udev import tags
+
+    if shutil.which("udevadm") is None:
+        pytest.skip("no udevadm on this machine (Debian package udev)")
+    src = Path(__file__).resolve().parents[2] / "config" / "71-trackballd-evdev.rules"
+    installed = Path("/etc/udev/rules.d") / src.name
+    installed.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(src, installed)
+    nodes: list[str] = []
+    try:
+        files = {f.id: f for f in data_files("descriptors")}
+        mouse = make_uhid(files["logitech_m90_046d_c05a.rdesc"]).create()
+        keyboard = make_uhid(files["logitech_g502_hero_kbd_iface_046d_c08b.rdesc"]).create()
+        nodes = [*mouse.events, *keyboard.events]
+        assert mouse.events and all("uaccess" in tags(n) for n in mouse.events), mouse
+        for node in keyboard.events:
+            assert "uaccess" not in tags(node), f"{src.name} grants the keyboard's {node}"
+    finally:
+        installed.unlink()
+        # `udevadm test` leaves the tags it found in udev's database under the node's
+        # device number, where the next device given that number would inherit them
+        for n in nodes:
+            rdev = os.stat(n).st_rdev
+            dev = f"c{os.major(rdev)}:{os.minor(rdev)}"
+            for stale in [Path("/run/udev/data") / dev, *Path("/run/udev/tags").glob(f"*/{dev}")]:
+                stale.unlink(missing_ok=True)

@@ -44,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _with_evdev_devices(hid_devices: Command) -> Command:
     def run(args: argparse.Namespace) -> int:
         rc = hid_devices(args)
-        print_evdev_devices(args)
+        if not getattr(args, "udev_rules", False):  # --udev-rules prints the hidraw rule file
+            print_evdev_devices(args)
         return rc
 
     return run
@@ -135,9 +136,11 @@ def print_evdev_devices(args: argparse.Namespace) -> None:
                 print(f"      fix:    {udev_rule_line(n)}")
     if denied:
         print()
-        print(f"To let the seat's user open evdev pointing devices, {UDEV_RULE_PATH} has:")
-        print(f"  {UDEV_CLASS_RULE}")
-        print("(or add your user to the 'input' group; docs/devices.md says which is safer)")
+        print(f"To let the seat's user open evdev mice and trackballs, install {UDEV_RULE_PATH}")
+        print(f"  ({UDEV_CLASS_RULE}):")
+        print(f"  sudo install -m 0644 {UDEV_RULE_PATH} /etc/udev/rules.d/")
+        print("  sudo udevadm control --reload-rules && sudo udevadm trigger")
+        print("and add the 'fix:' lines above to it for other devices (docs/devices.md).")
 
 
 # -- decode ---------------------------------------------------------------------

@@ -25,7 +25,7 @@ from .caps import KIND_NONE, Capabilities
 DEV_INPUT = "/dev/input"
 SYSFS_INPUT = "/sys/class/input"
 UDEV_DATA = "/run/udev/data"
-UDEV_RULE_PATH = "config/70-trackballd.rules"
+UDEV_RULE_PATH = "config/71-trackballd-evdev.rules"
 HID_BUSES = (0x03, 0x05, 0x18)  # USB, Bluetooth, I2C: the buses hidraw nodes come from
 
 # HID drivers that change what a pointing device sends before evdev sees it (hidraw sees
