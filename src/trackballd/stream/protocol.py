@@ -59,6 +59,8 @@ class MsgType(IntEnum):
     ACK = 0x06
     ERROR = 0x07
     GOODBYE = 0x08
+    STATE = 0x09
+    SCENE = 0x0A
     # client -> server
     HELLO = 0x81
     RESET = 0x82
@@ -66,6 +68,7 @@ class MsgType(IntEnum):
     SET_MODE = 0x84
     SET_VIEWPORT = 0x85
     SUBSCRIBE = 0x86
+    NAVIGATE = 0x87
 
 
 class ErrorCode(IntEnum):
@@ -106,8 +109,13 @@ STATUS_CODES: Final[dict[str, int]] = {"connected": 0, "stale": 1, "lost": 2}
 STATUS_NAMES: Final[dict[int, str]] = {v: k for k, v in STATUS_CODES.items()}
 
 # Fixed on the wire whatever order controller.MODES uses.
-MODE_CODES: Final[dict[str, int]] = {"arcball": 0, "trackball": 1, "rolling": 2}
-MODE_NAMES: Final[dict[int, Mode]] = {0: "arcball", 1: "trackball", 2: "rolling"}
+MODE_CODES: Final[dict[str, int]] = {"arcball": 0, "trackball": 1, "rolling": 2, "turntable": 3}
+MODE_NAMES: Final[dict[int, Mode]] = {
+    0: "arcball",
+    1: "trackball",
+    2: "rolling",
+    3: "turntable",
+}
 assert set(MODE_CODES) == set(MODES), "wire mode table out of date with controller.MODES"
 
 # ----- payload layouts ------------------------------------------------------
@@ -120,6 +128,14 @@ _HEARTBEAT = struct.Struct("<qQQ")  # server t_ns, newest published seq, superse
 _ACK = struct.Struct("<IB3x")  # request id, type acknowledged
 _ERROR = struct.Struct("<HBxI")  # code, offending type, request id, then UTF-8 message
 _GOODBYE = struct.Struct("<H")  # code, then UTF-8 text
+# target, targets (eye + objects), mode, flags, reserved, pivot xyz, spin rad/s, t_ns
+_STATE = struct.Struct("<HHBB2x3ddq")
+_SCENE = struct.Struct("<HH")  # first target, count, then count x (t xyz, q wxyz) f64
+_SCENE_POSE = struct.Struct("<7d")
+SCENE_MAX_POSES: Final = (MAX_SERVER_PAYLOAD - _SCENE.size) // _SCENE_POSE.size  # 18
+STATE_PIVOT: Final = 0x1  # the pivot fields are set (else rotations turn about each origin)
+STATE_SPINNING: Final = 0x2  # an inertial spin goes on
+STATE_ANIMATING: Final = 0x4  # something moves on its own (spin, snap animation, held puck)
 _HELLO = struct.Struct("<4sHHI")  # magic, min version, max version, reserved, then token
 _REQ = struct.Struct("<I")  # every client message after HELLO starts with a request id
 _RESET = struct.Struct("<I")
@@ -127,6 +143,7 @@ _SELECT_TARGET = struct.Struct("<IH2x")
 _SET_MODE = struct.Struct("<IB3x")
 _SET_VIEWPORT = struct.Struct("<IIII8d")  # id, width, height, flags, fovy, eye t xyz, eye q wxyz
 _SUBSCRIBE = struct.Struct("<IIQ")  # id, max rate Hz (0 = unlimited), target mask (0 = all)
+_NAVIGATE = struct.Struct("<IBB2x3d")  # id, action, view, reserved, pivot x y z
 
 POSE_FRAME_SIZE: Final = _POSE_FRAME.size  # 80
 VIEWPORT_HAS_EYE: Final = 0x1
@@ -137,7 +154,30 @@ _FIXED_CONTROL_SIZES: Final = {
     MsgType.SET_MODE: _SET_MODE.size,
     MsgType.SET_VIEWPORT: _SET_VIEWPORT.size,
     MsgType.SUBSCRIBE: _SUBSCRIBE.size,
+    MsgType.NAVIGATE: _NAVIGATE.size,
 }
+
+# Fixed on the wire. Actions: what Pipeline.navigate does; views: the named views.
+NAV_ACTION_CODES: Final[dict[str, int]] = {
+    "snap": 0,
+    "pivot": 1,  # set the pivot to the message's point
+    "clear_pivot": 2,
+    "stop_spin": 3,
+    "undo": 4,
+    "redo": 5,
+}
+NAV_ACTION_NAMES: Final[dict[int, str]] = {v: k for k, v in NAV_ACTION_CODES.items()}
+VIEW_CODES: Final[dict[str, int]] = {
+    "front": 0,
+    "back": 1,
+    "left": 2,
+    "right": 3,
+    "top": 4,
+    "bottom": 5,
+    "iso": 6,
+    "nearest": 7,
+}
+VIEW_NAMES: Final[dict[int, str]] = {v: k for k, v in VIEW_CODES.items()}
 
 
 # ----- messages ---------------------------------------------------------------
@@ -177,7 +217,18 @@ class SetViewport:
         return Viewport(self.width, self.height, self.fovy_deg, base.z_near, base.z_far)
 
 
-ControlMessage = Reset | SelectTarget | SetMode | SetViewport
+@dataclass(frozen=True, slots=True)
+class Navigate:
+    """A navigation request: snap to `view`, set the pivot to `pivot` (world point),
+    clear it, stop a spin, undo or redo (docs/protocol.md)."""
+
+    request_id: int
+    action: str
+    view: str | None = None
+    pivot: tuple[float, float, float] | None = None
+
+
+ControlMessage = Reset | SelectTarget | SetMode | SetViewport | Navigate
 """What the server hands to the daemon's control handler."""
 
 
@@ -271,7 +322,41 @@ class Goodbye:
     text: str
 
 
-ClientEvent = Welcome | Pose | DeviceEntry | StatusEvent | Heartbeat | Ack | ErrorReply | Goodbye
+@dataclass(frozen=True, slots=True)
+class State:
+    """The daemon's navigation state (sent on connect and on every change): the current
+    target, how many targets the scene has (the eye and the objects: 1 + N), the mode,
+    the pivot (None: each target's own origin), the spin's angular speed (0: none)."""
+
+    target: int
+    n_targets: int
+    mode: Mode
+    pivot: tuple[float, float, float] | None
+    spin_rad_s: float
+    animating: bool
+    t_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class ScenePoses:
+    """Poses of targets first, first + 1, ... as the daemon has them (moved or not)."""
+
+    first: int
+    poses: tuple[RigTForm, ...]
+
+
+ClientEvent = (
+    Welcome
+    | Pose
+    | DeviceEntry
+    | StatusEvent
+    | Heartbeat
+    | Ack
+    | ErrorReply
+    | Goodbye
+    | State
+    | ScenePoses
+)
 
 
 def _name(enum: type[IntEnum], value: int) -> str:
@@ -356,6 +441,36 @@ def encode_error(code: int, ref_type: int, request_id: int, message: str) -> byt
     )
 
 
+def encode_state(st: State) -> bytes:
+    flags = 0
+    px = py = pz = 0.0
+    if st.pivot is not None:
+        flags |= STATE_PIVOT
+        px, py, pz = st.pivot
+    if st.spin_rad_s:
+        flags |= STATE_SPINNING
+    if st.animating:
+        flags |= STATE_ANIMATING
+    return _frame(
+        MsgType.STATE,
+        _STATE.pack(
+            st.target, st.n_targets, MODE_CODES[st.mode], flags, px, py, pz, st.spin_rad_s,
+            st.t_ns,
+        ),
+    )  # fmt: skip
+
+
+def encode_scene(poses: Sequence[RigTForm]) -> list[bytes]:
+    """SCENE frames for every target's pose (eye first), SCENE_MAX_POSES per frame; at
+    most 65536 targets."""
+    out = []
+    for first in range(0, min(len(poses), 0x10000), SCENE_MAX_POSES):
+        chunk = poses[first : first + SCENE_MAX_POSES]
+        body = b"".join(_SCENE_POSE.pack(*r.t, *r.r) for r in chunk)
+        out.append(_frame(MsgType.SCENE, _SCENE.pack(first, len(chunk)) + body))
+    return out
+
+
 def encode_goodbye(code: int, text: str) -> bytes:
     return _frame(MsgType.GOODBYE, _GOODBYE.pack(code) + _text(text, MAX_TEXT_BYTES))
 
@@ -385,6 +500,31 @@ def encode_set_mode(request_id: int, mode: str) -> bytes:
     if code is None:
         raise ValueError(f"mode must be one of {', '.join(MODE_CODES)}, got {mode!r}")
     return _frame(MsgType.SET_MODE, _SET_MODE.pack(request_id, code))
+
+
+def encode_navigate(
+    request_id: int,
+    action: str,
+    view: str | None = None,
+    pivot: Sequence[float] | None = None,
+) -> bytes:
+    """NAVIGATE: `action` one of NAV_ACTION_CODES; "snap" needs `view`, "pivot" a point."""
+    code = NAV_ACTION_CODES.get(action)
+    if code is None:
+        raise ValueError(f"action must be one of {', '.join(NAV_ACTION_CODES)}, got {action!r}")
+    vcode = 0
+    if action == "snap":
+        if view not in VIEW_CODES:
+            raise ValueError(f"snap needs a view, one of {', '.join(VIEW_CODES)}, got {view!r}")
+        vcode = VIEW_CODES[view]
+    x = y = z = 0.0
+    if action == "pivot":
+        if pivot is None or len(pivot) != 3 or not _finite(*pivot):
+            raise ValueError(f"pivot needs a finite point [x, y, z], got {pivot!r}")
+        if max(abs(float(c)) for c in pivot) > MAX_EYE_COORD:
+            raise ValueError(f"pivot coordinates must be within +-{MAX_EYE_COORD:g}")
+        x, y, z = (float(c) for c in pivot)
+    return _frame(MsgType.NAVIGATE, _NAVIGATE.pack(request_id, code, vcode, x, y, z))
 
 
 def encode_set_viewport(
@@ -584,7 +724,8 @@ def _decode_control(mtype: int, payload: bytes, rid: int) -> ServerEvent:
                 ErrorCode.BAD_VALUE,
                 mtype,
                 rid,
-                f"mode code must be 0 (arcball), 1 (trackball) or 2 (rolling), got {code}",
+                f"mode code must be 0 (arcball), 1 (trackball), 2 (rolling) or 3 (turntable), "
+                f"got {code}",
             )
         return SetMode(rid, mode)
     if mtype == MsgType.SET_VIEWPORT:
@@ -598,6 +739,30 @@ def _decode_control(mtype: int, payload: bytes, rid: int) -> ServerEvent:
         if eye is not None:
             eye = eye.normalized()
         return SetViewport(rid, w, h, fovy, eye)
+    if mtype == MsgType.NAVIGATE:
+        _, acode, vcode, x, y, z = _NAVIGATE.unpack(payload)
+        action = NAV_ACTION_NAMES.get(acode)
+        if action is None:
+            allowed = ", ".join(f"{v} ({k})" for k, v in NAV_ACTION_CODES.items())
+            return _error(ErrorCode.BAD_VALUE, mtype, rid, f"action must be {allowed}, got {acode}")
+        if action == "snap":
+            view = VIEW_NAMES.get(vcode)
+            if view is None:
+                allowed = ", ".join(f"{v} ({k})" for k, v in VIEW_CODES.items())
+                return _error(
+                    ErrorCode.BAD_VALUE, mtype, rid, f"view must be {allowed}, got {vcode}"
+                )
+            return Navigate(rid, "snap", view=view)
+        if action == "pivot":
+            if not _finite(x, y, z) or max(abs(x), abs(y), abs(z)) > MAX_EYE_COORD:
+                return _error(
+                    ErrorCode.BAD_VALUE,
+                    mtype,
+                    rid,
+                    f"pivot must be finite, within +-{MAX_EYE_COORD:g}, got {(x, y, z)!r}",
+                )
+            return Navigate(rid, "pivot", pivot=(x, y, z))
+        return Navigate(rid, action)
     # SUBSCRIBE: the only other fixed-size type
     _, rate, mask = _SUBSCRIBE.unpack(payload)
     if rate > MAX_RATE_HZ:
@@ -703,6 +868,26 @@ class ClientConnection:
             return Ack(*_ACK.unpack(p))
         if mtype == MsgType.ERROR:
             return _decode_error(p)
+        if mtype == MsgType.SCENE:
+            if len(p) < _SCENE.size:
+                raise ProtocolError("SCENE payload too short")
+            first, count = _SCENE.unpack_from(p)
+            _size(mtype, p, _SCENE.size + count * _SCENE_POSE.size)
+            poses = []
+            for i in range(count):
+                tx, ty, tz, w, x, y, z = _SCENE_POSE.unpack_from(
+                    p, _SCENE.size + i * _SCENE_POSE.size
+                )
+                poses.append(RigTForm((tx, ty, tz), Quat(w, x, y, z)))
+            return ScenePoses(first, tuple(poses))
+        if mtype == MsgType.STATE:
+            _size(mtype, p, _STATE.size)
+            target, n, mcode, flags, px, py, pz, spin, t_ns = _STATE.unpack(p)
+            mode = MODE_NAMES.get(mcode)
+            if mode is None:
+                raise ProtocolError(f"unknown mode code {mcode} in STATE")
+            pivot = (px, py, pz) if flags & STATE_PIVOT else None
+            return State(target, n, mode, pivot, spin, bool(flags & STATE_ANIMATING), t_ns)
         if mtype == MsgType.GOODBYE:
             if len(p) < _GOODBYE.size:
                 raise ProtocolError("GOODBYE payload too short")

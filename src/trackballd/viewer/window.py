@@ -22,7 +22,9 @@ from numpy.typing import NDArray
 
 from ..controller.config import Viewport
 from ..errors import TrackballdError
+from ..geometry import RigTForm
 from .hud import HudInfo
+from .pick import DoubleClick, pick_point
 from .renderer import FrameState, Renderer
 from .scene import Scene
 from .sources import Action, ViewSource
@@ -104,6 +106,8 @@ class ViewerWindow:
         self.renderer: Renderer | None = None
         self._buttons = 0
         self._cursor = (0.0, 0.0)
+        self._double = DoubleClick(clock)
+        self._last_poses: dict[int, RigTForm] = {}
         self._pending_viewport: Viewport | None = None
         self._hud_lines: tuple[str, ...] | None = None
         self._hud_due = 0.0
@@ -190,6 +194,7 @@ class ViewerWindow:
             self.renderer.set_viewport(vp)
             self.source.resize(vp)
         snap = self.source.poll()
+        self._last_poses = snap.poses
         now = self._clock()
         if self.show_hud and (self._hud_lines is None or now >= self._hud_due):
             age = None
@@ -262,11 +267,29 @@ class ViewerWindow:
         if width > 0 and height > 0 and self.renderer is not None:
             self._pending_viewport = replace(self.renderer.viewport, width=width, height=height)
 
-    def _on_key(self, _win: object, key: int, _scancode: int, action: int, _mods: int) -> None:
+    def _on_key(self, _win: object, key: int, _scancode: int, action: int, mods: int) -> None:
         glfw = self._glfw
         if action != glfw.PRESS:
             return
         act: Action | None = None
+        ctrl = bool(mods & glfw.MOD_CONTROL)
+        views: dict[int, tuple[Action, Action]] = {  # Blender's numpad views
+            glfw.KEY_1: ("view_front", "view_back"),
+            glfw.KEY_KP_1: ("view_front", "view_back"),
+            glfw.KEY_3: ("view_right", "view_left"),
+            glfw.KEY_KP_3: ("view_right", "view_left"),
+            glfw.KEY_7: ("view_top", "view_bottom"),
+            glfw.KEY_KP_7: ("view_top", "view_bottom"),
+        }
+        keys: dict[int, Action] = {
+            glfw.KEY_9: "view_iso",
+            glfw.KEY_KP_9: "view_iso",
+            glfw.KEY_N: "snap",
+            glfw.KEY_Z: "undo",
+            glfw.KEY_Y: "redo",
+            glfw.KEY_SPACE: "stop_spin",
+            glfw.KEY_T: "turntable",
+        }
         if key in (glfw.KEY_ESCAPE, glfw.KEY_Q):
             glfw.set_window_should_close(self._win, True)
         elif key in (glfw.KEY_O, glfw.KEY_TAB):
@@ -277,6 +300,10 @@ class ViewerWindow:
             act = "reset"
         elif key == glfw.KEY_H:
             self.show_hud = not self.show_hud
+        elif key in views:
+            act = views[key][1 if ctrl else 0]
+        elif key in keys:
+            act = keys[key]
         if act is not None:
             self.source.action(act)
             self._hud_lines = None  # show the change now
@@ -287,9 +314,25 @@ class ViewerWindow:
         bit = 1 << button  # glfw: 0 left, 1 right, 2 middle; the readings' bit order
         if action == self._glfw.PRESS:
             self._buttons |= bit
+            if button == 0 and self._double.press(*self._cursor):
+                self.pick_pivot(*self._cursor)
         elif action == self._glfw.RELEASE:
             self._buttons &= ~bit
         self.source.pointer(*self._cursor, self._buttons)
+
+    def pick_pivot(self, x: float, y: float) -> tuple[float, float, float] | None:
+        """Double-click: the surface point under framebuffer point (x, y) becomes the
+        pivot (a miss changes nothing)."""
+        if self.renderer is None:
+            return None
+        eye, objs = self.renderer.eye_and_objects(self._last_poses)
+        p = pick_point(
+            x, y, self.renderer.viewport, eye, dict(objs), self.scene.model, self.scene.scale
+        )
+        if p is not None:
+            self.source.set_pivot(p)
+            self._hud_lines = None
+        return p
 
     def _on_cursor(self, _win: object, x: float, y: float) -> None:
         self._cursor = self._to_pixels(x, y)
