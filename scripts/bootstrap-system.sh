@@ -4,6 +4,8 @@
 # install is reported; the tests that need it skip with that reason.
 set -u
 pkgs=(xvfb xauth libegl1 libgl1-mesa-dri libglx-mesa0 libspnav0 libspnav-dev gcc python3-venv
+  # python-evdev's C extension builds against the kernel's input headers
+  linux-libc-dev
   # the kernel tier (make test-kernel): a real kernel under QEMU, booted from a busybox initramfs
   qemu-system-x86 linux-image-amd64 busybox-static
   # the web page's browser tests (tests/viewer/test_web_page_browser.py), driven by
