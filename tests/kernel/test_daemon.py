@@ -32,6 +32,15 @@ def _newest(client: PoseClient):
     return max(poses.values(), key=lambda p: p.seq) if poses else None
 
 
+def _quiet(client: PoseClient, seconds: float) -> None:
+    """Until no pose has come for `seconds`."""
+    n, since = client.received, time.monotonic()
+    while time.monotonic() - since < seconds:
+        client.recv(timeout=0.05)
+        if client.received != n:
+            n, since = client.received, time.monotonic()
+
+
 def _wait(client: PoseClient, cond, timeout: float, what: str):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -68,7 +77,7 @@ def test_daemon_streams_survives_unplug_and_keeps_the_pose(make_uhid, tmp_path) 
                 d.signal(signal.SIGHUP)
                 uh.send(bytes([0x01, 1, 0, 0]))
             d.wait_log("reload", timeout=60)
-            _wait(client, lambda: client.received > 0, 5, "pose")
+            _quiet(client, 2.0)  # every pose of the burst is in before `before` is taken
             assert client.status[URL].status == "connected", client.status
             assert "lost" not in "".join(d.log_lines), "".join(d.log_lines)
             before = _newest(client)

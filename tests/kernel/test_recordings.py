@@ -30,8 +30,9 @@ SPACEMOUSE = DATA / "spacemouse"
 def offline(path: Path, capsys: pytest.CaptureFixture[str]) -> list[dict]:
     """`trackballd decode FILE`, in process: the JSON objects, timestamps dropped."""
     capsys.readouterr()
-    assert cli(["decode", str(path)]) == 0
+    rc = cli(["decode", str(path)])
     out = capsys.readouterr().out
+    assert rc == 0 or (rc == 1 and not out)  # 1: no readings, and it said why
     return [_untimed(json.loads(line)) for line in out.splitlines()]
 
 

@@ -10,6 +10,7 @@ keyboard's: a keyboard's hidraw or event node carries every key typed.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from collections.abc import Iterator
@@ -31,6 +32,12 @@ def tags(node: str) -> set[str]:
         ["udevadm", "test", "--action=add", sysfs],
         capture_output=True, text=True, timeout=120, check=True,
     ).stdout  # fmt: skip
+    # `udevadm test` stores what it found under the node's device number, and a later
+    # device given that number would inherit it: forget it again.
+    st = os.stat(node)
+    dev = f"c{os.major(st.st_rdev)}:{os.minor(st.st_rdev)}"
+    for stale in [Path("/run/udev/data") / dev, *Path("/run/udev/tags").glob(f"*/{dev}")]:
+        stale.unlink(missing_ok=True)
     found: set[str] = set()
     for line in out.splitlines():
         if line.startswith(("TAGS=", "CURRENT_TAGS=")):
