@@ -79,8 +79,11 @@ def _client_main(mode: str, path: str, out: str) -> None:
             for p in c:
                 if p.target == STOP_TARGET:
                     break
-                rows.append((p.seq, p.t_ns, now()))
-    np.save(out, np.array(rows, dtype=np.int64).reshape(-1, 3))
+                # _last_rx: when the read holding this pose returned (CLOCK_MONOTONIC, s);
+                # the breakdown splits the kernel's delivery from the client's decoding.
+                rows.append((p.seq, p.t_ns, now(), int(c._last_rx * 1e9)))
+    width = 3 if mode == "bare" else 4
+    np.save(out, np.array(rows, dtype=np.int64).reshape(-1, width))
 
 
 # ----- producer ---------------------------------------------------------------------------
@@ -166,6 +169,78 @@ def _run_server(rate: int, d: str) -> tuple[np.ndarray, dict[int, int], int]:
     return np.load(out), published, n
 
 
+def _run_instrumented(rate: int, d: str) -> list[list[str]]:
+    """The PoseServer path again with a stamp at each stage, per pose (bench-only: the
+    stamps cost ~1 us each, so these rows are a breakdown, not the headline figures)."""
+    from trackballd.stream import server as srv_mod
+
+    stamps: dict[int, list[int]] = {}  # seq -> [tick, publish start, publish end, write s, e]
+    orig_flush = srv_mod._Client.flush
+    now = time.monotonic_ns
+
+    def flush(self: srv_mod._Client) -> None:
+        seqs = [struct.unpack_from("<Q", f, 4)[0] for f in self.pending.values() if len(f) == 80]
+        t0 = now()
+        orig_flush(self)
+        t1 = now()
+        for sq in seqs:
+            st = stamps.get(sq)
+            if st is not None and len(st) == 3:
+                st += [t0, t1]
+
+    srv_mod._Client.flush = flush  # type: ignore[method-assign]
+    path = os.path.join(d, f"ins{rate}.sock")
+    out = os.path.join(d, f"ins{rate}.npy")
+    loop = asyncio.new_event_loop()
+    server = PoseServer(unix_path=path)
+    t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
+    t.start()
+    try:
+        asyncio.run_coroutine_threadsafe(server.start(), loop).result(10)
+        proc = _spawn_client("server", path, out)
+        asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
+        ident = RigTForm()
+
+        def publish_batch(batch: list[tuple[int, int]]) -> None:
+            for seq, tick_ns in batch:
+                a = now()
+                server.publish(Pose(seq, tick_ns, "bench", 1, ident))
+                stamps[seq] = [tick_ns, a, now()]
+
+        n = _produce(
+            rate,
+            lambda b: loop.call_soon_threadsafe(publish_batch, b),
+            time.monotonic() + DURATION_S,
+        )
+        loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
+        proc.wait(30)
+        asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
+    finally:
+        srv_mod._Client.flush = orig_flush  # type: ignore[method-assign]
+        loop.call_soon_threadsafe(loop.stop)
+        t.join(10)
+        loop.close()
+    rows = _trim(np.load(out), n, rate)
+    full = [(r, stamps[int(r[0])]) for r in rows if len(stamps.get(int(r[0]), ())) == 5]
+    if not full:
+        return []
+    a = np.array([[*st, int(r[3]), int(r[2])] for r, st in full], dtype=np.int64)
+    stages = [
+        ("device thread -> loop callback (call_soon_threadsafe, loop wakeup)", 0, 1),
+        ("publish(): encode the frame, offer it to each client", 1, 2),
+        ("publish -> write: the rest of the loop turn until the flush", 2, 3),
+        ("flush: join + transport.write (the send syscall; may include the client's wakeup)", 3, 4),
+        ("write called -> client's recv returned (send, kernel, client wakeup)", 3, 5),
+        ("client: decode the frame, hand the pose out", 5, 6),
+        ("total, tick -> pose in the client's hand", 0, 6),
+    ]
+    out_rows = []
+    for name, i, j in stages:
+        p50, p99 = _pcts(a[:, j] - a[:, i])
+        out_rows.append([f"{rate} Hz", name, f"{p50:.1f}", f"{p99:.1f}"])
+    return out_rows
+
+
 def _pcts(lat_ns: np.ndarray) -> tuple[float, float]:
     p50, p99 = np.percentile(lat_ns, [50, 99])
     return float(p50) / 1e3, float(p99) / 1e3
@@ -225,6 +300,7 @@ def run() -> str:
                     "",
                 ],
             ]
+        breakdown = [row for rate in RATES for row in _run_instrumented(rate, d)]
     lines.append(
         table(["rate", "path", "p50 us", "p99 us", "ratio p50 vs bare", "poses received"], out_rows)
     )
@@ -234,6 +310,14 @@ def run() -> str:
         "each delivered pose's latency is counted. Client in a separate process; "
         f"{DURATION_S:g} s per run after {WARMUP_S:g} s warm-up."
     )
+    lines += [
+        "\n### Breakdown\n",
+        "Where one pose's time goes, PoseServer path, a separate run with a "
+        "`perf_counter`-style `monotonic_ns` stamp at each stage (bench-only wrappers around "
+        "the server's flush and the publisher; the client's stamp is when its `recv` "
+        "returned). Per-stage medians do not add up to the total's median.\n",
+        table(["rate", "stage", "p50 us", "p99 us"], breakdown),
+    ]
     return "\n".join(lines)
 
 

@@ -40,10 +40,12 @@ import json
 import logging
 import math
 import os
+import queue
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
-from typing import IO, Any, Protocol
+from typing import IO, Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,11 +59,59 @@ from ..errors import LogFormatError, RecordingError, TrackballdError
 from .recorder import apply_control
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 ENGINES = ("auto", "batch", "feed")
 MAX_RUN = 1 << 20  # readings per feed_batch call: bounds memory, lets progress move
 _FEED_CHUNK = 1 << 14
 _MIN_BATCH = 64  # shorter runs (devices taking turns) are faster through feed, and exact
+_ROWS = "rows"
+_ITEM = "item"
+_AHEAD = 8  # parsed segments the parser may be ahead of the pipeline (bounds memory)
+_END = object()
+
+
+def _overlapped(gen: Iterator[T]) -> Generator[T, None, None]:
+    """`gen` run in a thread, its values handed over in order through a bounded queue.
+
+    An exception in `gen` is raised here, at its place in the order; closing this
+    generator (the consumer stopped early) stops the thread at its next value."""
+    q: queue.Queue[Any] = queue.Queue(_AHEAD)
+    stop = threading.Event()
+
+    def put(v: Any) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(v, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        try:
+            for v in gen:
+                if not put((True, v)):
+                    return
+        except BaseException as e:  # handed to the consumer, raised there
+            put((False, e))
+            return
+        put((False, _END))
+
+    th = threading.Thread(target=work, name="replay parser", daemon=True)
+    th.start()
+    try:
+        while True:
+            ok, v = q.get()
+            if ok:
+                yield v
+            elif v is _END:
+                return
+            else:
+                raise v
+    finally:
+        stop.set()
+        th.join()
 
 
 def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: str) -> bool:
@@ -223,6 +273,26 @@ def _floats_json(a: NDArray[np.float64]) -> list[str]:
     return s[2:-2].replace(", ", ",").split("],[")
 
 
+def _rows_json(a: NDArray[np.float64]) -> list[str]:
+    """`_floats_json`, formatting each run of equal rows once: an object's translation
+    stays the same through a rotate drag, so most `t` rows repeat the one before."""
+    n = len(a)
+    if n < 2:
+        return _floats_json(a)
+    bits = np.ascontiguousarray(a).view(np.int64)  # -0.0 and 0.0 differ, as in their repr
+    new = np.empty(n, bool)
+    new[0] = True
+    np.any(bits[1:] != bits[:-1], axis=1, out=new[1:])
+    firsts = np.flatnonzero(new)
+    if len(firsts) * 2 > n:
+        return _floats_json(a)
+    strs = _floats_json(a[firsts])
+    if len(firsts) == 1:
+        return strs * n
+    run = np.cumsum(new) - 1
+    return np.array(strs, dtype=object)[run].tolist()
+
+
 class JsonlPoseSink:
     """Pose JSON lines (`stream/jsonfmt.py`: {"seq","t_ns","device","target","t","q"}),
     byte for byte what `pose_to_json` writes, formatted a chunk at a time."""
@@ -243,7 +313,7 @@ class JsonlPoseSink:
     def _write(
         self, seq: list[int], tn: list[int], dev: list[str], tg: list[int], t: Any, q: Any
     ) -> None:
-        ts = _floats_json(t)
+        ts = _rows_json(t)
         qs = _floats_json(q)
         lines = [
             f'{{"seq":{s},"t_ns":{n},"device":{d},"target":{g},"t":[{a}],"q":[{b}]}}\n'
@@ -440,11 +510,11 @@ class Replayer:
             sink.add_poses(out)
 
     # -- offline --------------------------------------------------------------------
-    def run_offline(self, sink: PoseSink) -> ReplayStats:
-        """Every record as fast as possible; poses to `sink` (closed by the caller)."""
-        st = self.stats
-        t0 = time.perf_counter()
-        rec = self.recording
+    def _segments(self) -> Iterator[tuple[str, Any, Any]]:
+        """The recording, parsed, in order: (_ROWS, device, rows) for a run of relative
+        readings (at most `max_run`), (_ITEM, line, record) for anything else. Pure
+        parsing: it touches neither the pipeline nor the stats, so it may run in another
+        thread than the one that feeds."""
         parts: list[NDArray[np.int64]] = []
         loose: list[tuple[int, int, int, int, int, int, int]] = []
         raws: list[bytes] = []
@@ -460,53 +530,82 @@ class Replayer:
                 parts.append(np.array(loose, dtype=np.int64).reshape(-1, 7))
                 loose.clear()
 
-        def flush() -> None:
+        def rows() -> NDArray[np.int64] | None:
             nonlocal run_n
             settle()
-            if parts:
-                rows = parts[0] if len(parts) == 1 else np.concatenate(parts)
-                parts.clear()
-                self._run_rows(run_dev, rows, sink)
             run_n = 0
+            if not parts:
+                return None
+            out = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            parts.clear()
+            return out
 
-        progress = self.progress
-        for k, (line, item) in enumerate(rec.items(), 1):
+        max_run = self.max_run
+        for line, item in self.recording.items():
             tp = type(item)
             if tp is RelBlock:
                 blk: RelBlock = item  # type: ignore[assignment]
                 if blk.device_id != run_dev:
-                    flush()
+                    if (r := rows()) is not None:
+                        yield _ROWS, run_dev, r
                     run_dev = blk.device_id
                 if loose:
                     settle()
                 raws.append(blk.raw)
                 run_n += len(blk)
             elif tp is RelativeMotion:
-                r: RelativeMotion = item  # type: ignore[assignment]
-                if r.device_id != run_dev:
-                    flush()
-                    run_dev = r.device_id
+                m: RelativeMotion = item  # type: ignore[assignment]
+                if m.device_id != run_dev:
+                    if (r := rows()) is not None:
+                        yield _ROWS, run_dev, r
+                    run_dev = m.device_id
                 if raws:
                     settle()
-                loose.append((r.t_ns, r.seq, r.dx, r.dy, r.wheel, r.hwheel, r.buttons))
+                loose.append((m.t_ns, m.seq, m.dx, m.dy, m.wheel, m.hwheel, m.buttons))
                 run_n += 1
-            elif tp is PoseBlock or tp is PoseRecord:
-                self._recorded(item)
             else:
-                flush()
-                if tp is ControlRecord:
-                    self._control(item, sink, line)  # type: ignore[arg-type]
+                if tp is not PoseBlock and tp is not PoseRecord and (r := rows()) is not None:
+                    yield _ROWS, run_dev, r
+                yield _ITEM, line, item
+            if run_n >= max_run and (r := rows()) is not None:
+                yield _ROWS, run_dev, r
+        if (r := rows()) is not None:
+            yield _ROWS, run_dev, r
+
+    def run_offline(self, sink: PoseSink, *, overlap: bool = True) -> ReplayStats:
+        """Every record as fast as possible; poses to `sink` (closed by the caller).
+
+        `overlap`: parse in a second thread while this one feeds the pipeline and the
+        sink (zlib and numpy release the GIL, so the two stages overlap on two cores).
+        The pipeline sees the same segments in the same order either way: the poses
+        are bit for bit those of `overlap=False`."""
+        st = self.stats
+        t0 = time.perf_counter()
+        rec = self.recording
+        progress = self.progress
+        segments = _overlapped(self._segments()) if overlap else self._segments()
+        try:
+            for k, (kind, a, b) in enumerate(segments, 1):
+                if kind is _ROWS:
+                    self._run_rows(a, b, sink)
                 else:
-                    st.readings += 1
-                    st.fed += 1
-                    poses = self._feed(item)
-                    st.poses += len(poses)
-                    sink.add_poses(poses)
-            if run_n >= self.max_run:
-                flush()
-            if progress is not None and k & 255 == 0:
-                progress(rec.fraction(), st.readings + run_n)
-        flush()
+                    tp = type(b)
+                    if tp is PoseBlock or tp is PoseRecord:
+                        self._recorded(b)
+                    elif tp is ControlRecord:
+                        self._control(b, sink, a)
+                    else:
+                        st.readings += 1
+                        st.fed += 1
+                        poses = self._feed(b)
+                        st.poses += len(poses)
+                        sink.add_poses(poses)
+                if progress is not None and (kind is _ROWS or k & 255 == 0):
+                    progress(rec.fraction(), st.readings)
+        finally:
+            close = getattr(segments, "close", None)
+            if close is not None:
+                close()
         st.skipped = list(rec.stats.skipped)
         st.bad_reports = rec.stats.bad_reports
         st.elapsed_s = time.perf_counter() - t0
