@@ -188,7 +188,14 @@ def sleep_overshoot_us() -> float:
     return float(out.stdout)
 
 
-def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str, float]:
+def daemon_run(
+    rate_hz: int,
+    duration_s: float,
+    device: str = "sim",
+    *,
+    daemon_toml: str = "",
+    env_extra: dict[str, str] | None = None,
+) -> dict[str, float]:
     from trackballd.stream.client import PoseClient
 
     with tempfile.TemporaryDirectory() as d:
@@ -213,8 +220,9 @@ def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str
             url = f"serial://{link}?protocol=text"
         Path(cfg).write_text(
             f'[[devices]]\nurl = "{url}"\nid = "dev"\n[scene]\nsphere_radius = 1.0\n'
+            + (f"[daemon]\n{daemon_toml}\n" if daemon_toml else "")
         )
-        env = dict(os.environ, HOME=d, XDG_CONFIG_HOME=d)
+        env = dict(os.environ, HOME=d, XDG_CONFIG_HOME=d, **(env_extra or {}))
         log_path = os.path.join(d, "daemon.log")
         with open(log_path, "w") as log_file:
             proc = subprocess.Popen(
@@ -294,14 +302,29 @@ def daemon_run(rate_hz: int, duration_s: float, device: str = "sim") -> dict[str
     }
 
 
+# Our own peers, same run: the path before the direct one (every batch through the
+# event loop), and the direct path without the coalescing window (every read at once).
+PEERS = [
+    (
+        "simulated, read-stamped, loop path (TRACKBALLD_DIRECT_PATH=0)",
+        "sim",
+        {"env_extra": {"TRACKBALLD_DIRECT_PATH": "0"}},
+    ),
+    ("simulated, read-stamped, coalesce_us = 0", "sim", {"daemon_toml": "coalesce_us = 0"}),
+]
+
+
 def run() -> str:
     overshoot = sleep_overshoot_us()
     rows = []
     for rate in (1000, 8000):
         bare, bare_cpu = bare_relay(rate, DURATION_S)
         b50, b99 = statistics.median(bare), _pct(bare, 99)
-        for device, label in DEVICES.items():
-            dm = daemon_run(rate, DURATION_S, device)
+        for label, device, kw in [
+            *((lbl, dev, {}) for dev, lbl in DEVICES.items()),
+            *PEERS,
+        ]:
+            dm = daemon_run(rate, DURATION_S, device, **kw)  # type: ignore[arg-type]
             rows.append(
                 [
                     label,
@@ -322,7 +345,10 @@ def run() -> str:
     return (
         "Device thread -> pipeline -> Unix socket -> PoseClient, real daemon "
         f"subprocess with its default configuration (coalescing window "
-        f"{_default_coalesce_us()} us), {DURATION_S:.0f} s per row after 1 s warm-up. "
+        f"{_default_coalesce_us()} us; the direct path: the device thread computes the "
+        "poses and writes them to the client itself, the event loop is not woken), "
+        f"{DURATION_S:.0f} s per row after 1 s warm-up, "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end. "
         "Latency = client receive time - reading timestamp. *Read-stamped*: the "
         "simulator stamps readings when its thread takes them, as the HID and serial "
         "backends stamp real hardware's and as the bare relay's producer stamps its "

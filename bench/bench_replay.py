@@ -27,6 +27,7 @@ from __future__ import annotations
 import io
 import math
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -190,6 +191,131 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w))))
 
 
+HOUR = 3_600_000
+
+
+def _cli_replay(log: Path, out: Path) -> tuple[float, str]:
+    """`trackballd replay LOG --speed max --out OUT` in a fresh process: wall seconds, the
+    command's own summary line (its timer starts after the imports)."""
+    import subprocess
+    import sys
+
+    t0 = time.perf_counter()
+    p = subprocess.run(
+        [sys.executable, "-m", "trackballd.cli.main", "replay", str(log), "--speed", "max",
+         "--out", str(out), "--no-progress"],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    return time.perf_counter() - t0, p.stderr.strip().splitlines()[0]
+
+
+def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
+    """An hour of 1 kHz input, stage by stage (CPU seconds of this process, one thread,
+    best of 2), then end to end: in process with and without the parser thread, and the
+    real command line to .npz and to JSON lines."""
+    from trackballd.record.replayer import _floats_json, _rows_json
+
+    log = tmp / "hour.jsonl"
+    write_log(log, synthesize(HOUR, seed=2), cfg)
+    mb = os.path.getsize(log) / 1e6
+
+    def cpu(fn, repeat: int = 2) -> tuple[float, object]:
+        best, out = math.inf, None
+        for _ in range(repeat):
+            c0 = time.process_time()
+            out = fn()
+            best = min(best, time.process_time() - c0)
+        return best, out
+
+    def lines() -> int:
+        return sum(1 for _ in open_recording(log).items())
+
+    def segments() -> list:
+        return list(Replayer(open_recording(log), cfg)._segments())
+
+    t_items, _ = cpu(lines)
+    t_segs, segs = cpu(segments)
+    runs = [(d, r) for kind, d, r in segs if kind == "rows"]  # type: ignore[union-attr]
+
+    def feed() -> list:
+        pl = Pipeline(cfg)
+        return [
+            pl.feed_batch(RelativeBatch(d, r[:, 0], r[:, 2], r[:, 3], r[:, 4], r[:, 6]))
+            for d, r in runs
+        ]
+
+    t_feed, pbs = cpu(feed)
+    pbs = list(pbs)  # type: ignore[call-overload]
+    n_poses = sum(len(p) for p in pbs)
+    t_mem, _ = cpu(lambda: [MemorySink().add_batch(p) for p in pbs])
+    q = np.concatenate([p.q for p in pbs])
+    t3 = np.concatenate([p.t for p in pbs])
+    t_q, _ = cpu(lambda: [_floats_json(q[i : i + 16384]) for i in range(0, len(q), 16384)], 1)
+    t_t, _ = cpu(lambda: [_rows_json(t3[i : i + 16384]) for i in range(0, len(q), 16384)], 1)
+    t_json, text = cpu(lambda: _jsonl_text(pbs), 1)
+    t_write, _ = cpu(lambda: (tmp / "w.jsonl").write_text(text), 1)  # type: ignore[arg-type]
+
+    def e2e(overlap: bool) -> float:
+        t0 = time.perf_counter()
+        Replayer(open_recording(log), cfg).run_offline(MemorySink(), overlap=overlap)
+        return time.perf_counter() - t0
+
+    walls: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(3):  # interleaved, so both see the same load
+        for ov in (False, True):
+            walls[ov].append(e2e(ov))
+    w_seq, w_ov = statistics.median(walls[False]), statistics.median(walls[True])
+    w_npz, line_npz = _cli_replay(log, tmp / "poses.npz")
+    w_jsonl, line_jsonl = _cli_replay(log, tmp / "poses.jsonl")
+    load = os.getloadavg()[0]
+    rows_b = [
+        ["read lines, decode block headers (`Recording.items`)", f"{t_items:.2f} s"],
+        ["+ block bytes -> reading rows (`_segments`: zlib, numpy)", f"{t_segs:.2f} s"],
+        ["pipeline: feed_batch on those rows", f"{t_feed:.2f} s"],
+        ["keep the poses (MemorySink copies)", f"{t_mem:.2f} s"],
+        ["JSON lines: format the poses' q (repr of 4 floats a pose)", f"{t_q:.2f} s"],
+        ["JSON lines: format t (each run of equal rows once)", f"{t_t:.2f} s"],
+        ["JSON lines: all of the formatting (q, t, the lines)", f"{t_json:.2f} s"],
+        ["JSON lines: write the text", f"{t_write:.2f} s"],
+    ]
+    rows_e = [
+        ["run_offline, parser in this thread (`overlap=False`)", f"{w_seq:.2f} s", "1.00x"],
+        ["run_offline, parser in a second thread (default)", f"{w_ov:.2f} s",
+         f"{w_ov / w_seq:.2f}x"],
+        ["`trackballd replay --speed max --out poses.npz` (whole process)", f"{w_npz:.2f} s",
+         f"{w_npz / w_seq:.2f}x"],
+        ["`trackballd replay --speed max --out poses.jsonl` (whole process)",
+         f"{w_jsonl:.2f} s", f"{w_jsonl / w_seq:.2f}x"],
+    ]  # fmt: skip
+    return [
+        "",
+        "### Breakdown: an hour of 1 kHz input",
+        "",
+        f"{HOUR / 1e6:.1f} M readings, {n_poses / 1e6:.2f} M poses, log {mb:.1f} MB, "
+        f"{len(runs)} runs through feed_batch. Stages: CPU time of one thread, best of 2 "
+        "(JSON: 1).",
+        "",
+        table(["stage", "CPU"], rows_b),
+        "",
+        f"End to end, wall time, median of 3 interleaved (commands: 1 run each); load "
+        f"average {load:.1f} on {os.cpu_count()} cores, so a second thread finds a free "
+        "core only some of the time:",
+        "",
+        table(["what", "wall", "x sequential"], rows_e),
+        "",
+        f"- npz: {line_npz}",
+        f"- jsonl: {line_jsonl}",
+    ]
+
+
+def _jsonl_text(pbs: list) -> str:
+    buf = io.StringIO()
+    sink = JsonlPoseSink(buf)
+    for p in pbs:
+        sink.add_batch(p)
+    return buf.getvalue()
+
+
 def run() -> str:
     cfg = PipelineConfig()
     rows = synthesize()
@@ -275,6 +401,7 @@ def run() -> str:
     rpath.write_text(readable.getvalue())
     t_readable, k2 = _best(lambda: sum(1 for _ in open_recording(rpath).items()), repeat=2)
     assert k2 == len(sl)
+    hour = breakdown(tmp, cfg)
     for p in tmp.iterdir():
         p.unlink()
     tmp.rmdir()
@@ -310,6 +437,7 @@ def run() -> str:
             f"- an hour at 1 kHz (3.6 M readings): end to end {3.6e6 / (n / t_auto):.2f} s "
             f"(auto), {3.6e6 / (n / t_fe):.2f} s (feed); pipeline alone "
             f"{3.6e6 / (n / t_batch):.2f} s (batch).",
+            *hour,
         ]
     )
 

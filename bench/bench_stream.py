@@ -137,9 +137,9 @@ def _run_bare(rate: int, d: str) -> np.ndarray:
     return np.load(out)
 
 
-def _run_server(rate: int, d: str) -> tuple[np.ndarray, dict[int, int], int]:
-    path = os.path.join(d, f"srv{rate}.sock")
-    out = os.path.join(d, f"srv{rate}.npy")
+def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, dict[int, int], int]:
+    path = os.path.join(d, f"srv{rate}{direct}.sock")
+    out = os.path.join(d, f"srv{rate}{direct}.npy")
     loop = asyncio.new_event_loop()
     server = PoseServer(unix_path=path)
     t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
@@ -155,9 +155,15 @@ def _run_server(rate: int, d: str) -> tuple[np.ndarray, dict[int, int], int]:
             published[seq] = time.monotonic_ns()
             server.publish(Pose(seq, tick_ns, "bench", 1, ident))
 
+    def publish_now(batch: list[tuple[int, int]]) -> None:
+        t = time.monotonic_ns()
+        for seq, _ in batch:
+            published[seq] = t
+        server.publish_now([(Pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch])
+
     n = _produce(
         rate,
-        lambda b: loop.call_soon_threadsafe(publish_batch, b),
+        publish_now if direct else (lambda b: loop.call_soon_threadsafe(publish_batch, b)),
         time.monotonic() + DURATION_S,
     )
     loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
@@ -266,6 +272,10 @@ def run() -> str:
             e50, e99 = _pcts(rows[:, 2] - rows[:, 1])  # tick -> receive
             h50, h99 = _pcts(pub - rows[:, 1])  # tick -> publish (thread hand-off)
             got = len(rows) / max(1, n - int(WARMUP_S * rate))
+            drows, _, dn = _run_server(rate, d, direct=True)
+            drows = _trim(drows, dn, rate)
+            d50, d99 = _pcts(drows[:, 2] - drows[:, 1])  # tick -> receive, all in-thread
+            dgot = len(drows) / max(1, dn - int(WARMUP_S * rate))
             out_rows += [
                 [
                     f"{rate} Hz",
@@ -290,6 +300,14 @@ def run() -> str:
                     f"{e99:.1f}",
                     f"{e50 / b50:.2f} (p99 {e99 / b99:.2f})",
                     "",
+                ],
+                [
+                    f"{rate} Hz",
+                    "PoseServer.publish_now in the producer thread -> PoseClient (no hand-off)",
+                    f"{d50:.1f}",
+                    f"{d99:.1f}",
+                    f"{d50 / b50:.2f} (p99 {d99 / b99:.2f})",
+                    f"{len(drows)} ({dgot:.0%} of published)",
                 ],
                 [
                     f"{rate} Hz",

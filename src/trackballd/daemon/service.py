@@ -140,6 +140,16 @@ class Daemon:
         self._latest: dict[int, Pose] = {}
         self._superseded: dict[int, int] = {}
         self.skipped_readings = 0
+        # The pipeline, the recorder and the drain state: taken by whichever thread
+        # processes readings (a device thread on the direct path, else the loop) and by
+        # the loop's controls, reload and housekeeping, so poses keep one total order.
+        self._lock = threading.RLock()
+        # Direct path: with only the pose stream as output, a device thread computes its
+        # batch's poses and writes them to the clients itself (PoseServer.publish_now),
+        # without waking the loop. The other outputs are loop-only, so with any of them
+        # on, every batch goes through the loop (_push -> _drain). TRACKBALLD_DIRECT_PATH=0
+        # turns it off (benchmarks compare the two; a way to bisect a problem).
+        self.direct = os.environ.get("TRACKBALLD_DIRECT_PATH", "1") != "0"
 
     # ----- lifecycle -----------------------------------------------------------
     async def run(self) -> int:
@@ -149,7 +159,7 @@ class Daemon:
             log.debug("timer slack left at the system default")
         for sig in (signal.SIGTERM, signal.SIGINT):
             self._loop.add_signal_handler(sig, self.stop)
-        self._loop.add_signal_handler(signal.SIGHUP, self._on_sighup)
+        self._loop.add_signal_handler(signal.SIGHUP, self._on_sighup_locked)
         try:
             # A bad device URL is a config error: say so before anything is listening.
             for i, entry in enumerate(self.config.devices):
@@ -191,7 +201,7 @@ class Daemon:
             unix_path=os.fspath(self.config.daemon.socket),
             tcp=out.stream.tcp_address,
             token=out.stream.token,
-            control_handler=self._on_control,
+            control_handler=self._on_control_locked,
         )
         await self.server.start()
         if out.opentrack.enabled:
@@ -284,6 +294,8 @@ class Daemon:
         log.info("recording to %s", path)
 
     async def _shutdown(self) -> None:
+        with self._lock:
+            self.direct = False  # a reader that outlives its join must not feed from here on
         for r in list(self.runners.values()):
             r.source.stop()
         for r in list(self.runners.values()):
@@ -364,14 +376,54 @@ class Daemon:
             )
 
     def _push(self, batch: list[Reading]) -> None:
-        """From a device thread: queue a batch; wake the loop once per pending drain."""
+        """From a device thread: process the batch here (direct path) or queue it and wake
+        the loop once per pending drain."""
+        if self.direct and self._push_direct(batch):
+            return
         self._queue.append(batch)
         if not self._wake_pending and self._loop is not None:
             self._wake_pending = True
             with contextlib.suppress(RuntimeError):  # the loop closed during shutdown
                 self._loop.call_soon_threadsafe(self._drain)
 
+    def _direct_ok(self) -> bool:
+        return (
+            self.server is not None
+            and self.web is None
+            and self.osc is None
+            and self.spnav is None
+            and self.opentrack is None
+        )
+
+    def _push_direct(self, batch: list[Reading]) -> bool:
+        """The drain, in the device thread: feed, record, write each target's newest pose
+        to the clients. Not while the loop has batches queued (they go first, in order)
+        or when the batch carries a status (the loop announces those)."""
+        with self._lock:
+            if self._queue or self._wake_pending or not self._direct_ok():
+                return False
+            for r in batch:
+                if type(r) is DeviceStatus:
+                    return False
+            self._process(batch)
+            latest = self._latest
+            if latest and self.server is not None:
+                sup = self._superseded
+                try:
+                    self.server.publish_now([(p, sup.get(t, 0)) for t, p in latest.items()])
+                except Exception:  # as on the loop: logged, and the device reads on
+                    log.exception("publishing poses failed")
+            latest.clear()
+            self._superseded.clear()
+            if self.recorder is not None:
+                self._flush_recording()
+            return True
+
     def _drain(self) -> None:
+        with self._lock:
+            self._drain_locked()
+
+    def _drain_locked(self) -> None:
         self._wake_pending = False
         q = self._queue
         while q:
@@ -512,6 +564,10 @@ class Daemon:
             self.recorder = None
 
     # ----- control ---------------------------------------------------------------
+    def _on_control_locked(self, msg: P.ControlMessage) -> None:
+        with self._lock:  # a device thread may be feeding the pipeline (direct path)
+            self._on_control(msg)
+
     def _on_control(self, msg: P.ControlMessage) -> None:
         pipeline = self.pipeline
         now = time.monotonic_ns()
@@ -549,6 +605,10 @@ class Daemon:
             self.osc.flush()
 
     # ----- reload and housekeeping ---------------------------------------------
+    def _on_sighup_locked(self) -> None:
+        with self._lock:
+            self._on_sighup()
+
     def _on_sighup(self) -> None:
         if self._reload is None:
             log.info("SIGHUP: no configuration source to reload")
@@ -613,9 +673,10 @@ class Daemon:
     async def _housekeeping(self) -> None:
         while True:
             await asyncio.sleep(RECORD_FLUSH_NS / 1e9)
-            if self.recorder is not None:
-                self._flush_recording()
-            self._mark_stale(time.monotonic_ns())
+            with self._lock:
+                if self.recorder is not None:
+                    self._flush_recording()
+                self._mark_stale(time.monotonic_ns())
 
     def _mark_stale(self, now: int) -> None:
         """`stale` after daemon.stale_after_ms without data, per kind: an absolute or 6-DOF

@@ -136,6 +136,7 @@ class ReconnectingSource:
         # and the shortest ns per report seen recently (decays toward slower rates).
         self._mark: tuple[int, int] | None = None
         self._ns_per_report = 0.0
+        self._buffered: tuple[Device, bool] | None = None  # (device, is a BufferedDevice)
 
     def stop(self) -> None:
         self._stop.set()
@@ -161,9 +162,17 @@ class ReconnectingSource:
         """The coalescing window for this device now: `coalesce_s`, or less for a device
         that would otherwise overflow its OS queue within one window."""
         c = self._coalesce_ns
-        if not isinstance(dev, BufferedDevice) or dev.report_buffer <= 0:
+        buffered = self._buffered
+        if buffered is None or buffered[0] is not dev:
+            # Once per opened device: isinstance on a runtime Protocol costs microseconds,
+            # a tenth of a reading's whole way to the client.
+            buffered = self._buffered = (dev, isinstance(dev, BufferedDevice))
+        if not buffered[1]:
             return c
-        now, n = self.clock.monotonic_ns(), dev.reports
+        bdev: BufferedDevice = dev  # type: ignore[assignment]  # checked just above
+        if bdev.report_buffer <= 0:
+            return c
+        now, n = self.clock.monotonic_ns(), bdev.reports
         if self._mark is not None:
             dn, dt = n - self._mark[0], now - self._mark[1]
             if dn > 0 and dt > 0:
@@ -174,7 +183,7 @@ class ReconnectingSource:
         self._mark = (n, now)
         if self._ns_per_report <= 0:
             return c
-        return min(c, int(self._ns_per_report * (dev.report_buffer // 2)))
+        return min(c, int(self._ns_per_report * (bdev.report_buffer // 2)))
 
     def _read_coalesced(self, dev: Device) -> list[Reading]:
         """One batch, at most one per `coalesce_s` while the device is busy.

@@ -62,7 +62,8 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 ENGINES = ("auto", "batch", "feed")
-MAX_RUN = 1 << 20  # readings per feed_batch call: bounds memory, lets progress move
+MAX_RUN = 1 << 16  # readings per feed_batch call: bounds memory, keeps the arrays in cache,
+# lets progress move and the parser thread run ahead (1 << 20 took ~20 % more CPU here)
 _FEED_CHUNK = 1 << 14
 _MIN_BATCH = 64  # shorter runs (devices taking turns) are faster through feed, and exact
 _ROWS = "rows"

@@ -33,6 +33,7 @@ import os
 import socket
 import stat
 import struct
+import threading
 import time
 from collections import deque
 from collections.abc import Awaitable, Callable
@@ -105,12 +106,17 @@ class _Client(asyncio.Protocol):
         self.controls: deque[P.ControlMessage] = deque()
         self.control_busy = False
         self.reading_paused = False
+        self.fd = -1  # the socket's, for writes from a publisher's thread (write_now)
+        self.spill = b""  # the unsent tail of a write_now: goes out first, through the loop
 
     # ----- asyncio.Protocol -------------------------------------------------
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         assert isinstance(transport, asyncio.Transport)
         self.transport = transport
         self.connected_at = self.server._loop_time()
+        sock0 = transport.get_extra_info("socket")
+        if sock0 is not None:
+            self.fd = sock0.fileno()
         # Pause at the first unsent byte: latest-wins then happens in our slots,
         # not in an asyncio buffer of stale frames.
         transport.set_write_buffer_limits(high=0, low=0)
@@ -160,21 +166,24 @@ class _Client(asyncio.Protocol):
         return False  # close our side too: a client that hangs up is gone
 
     def connection_lost(self, exc: Exception | None) -> None:
-        self.closing = True
-        self.open = False
-        if self.timer is not None:
-            self.timer.cancel()
-        self.pending.clear()
-        self.reliable.clear()
-        self.server._forget(self, exc)
+        with self.server._lock:
+            self.closing = True
+            self.open = False
+            if self.timer is not None:
+                self.timer.cancel()
+            self.pending.clear()
+            self.reliable.clear()
+            self.spill = b""
+            self.server._forget(self, exc)
 
     def pause_writing(self) -> None:
         self.paused = True
         self.paused_since = self.server._loop_time()
 
     def resume_writing(self) -> None:
-        self.paused = False
-        self.flush()
+        with self.server._lock:
+            self.paused = False
+            self.flush()
 
     # ----- sending ------------------------------------------------------------
     def offer(self, target: int, frame: bytes, superseded: int = 0) -> None:
@@ -191,18 +200,70 @@ class _Client(asyncio.Protocol):
         pending[target] = frame
 
     def send_reliable(self, frame: bytes) -> None:
-        if self.closing:
+        with self.server._lock:
+            if self.closing:
+                return
+            if len(self.reliable) >= _RELIABLE_CAP:
+                self.fail(P.ErrorCode.TOO_SLOW, "client is not reading its replies")
+                return
+            self.reliable.append(frame)
+            self.server._dirty()
+
+    def write_now(self) -> None:
+        """From the publisher's thread, server lock held: what is pending (replies, a new
+        device, a status, a heartbeat, then the poses: `_flush`'s order) straight to the
+        socket in one non-blocking write. When the loop must do it (paused, a rate limit,
+        bytes already in the transport or a short write's tail waiting) it is left to the
+        loop's flush, latest wins as ever. A short write's tail goes out next, via the loop."""
+        t = self.transport
+        if not self.pending and not self.reliable:
             return
-        if len(self.reliable) >= _RELIABLE_CAP:
-            self.fail(P.ErrorCode.TOO_SLOW, "client is not reading its replies")
+        if (
+            self.paused
+            or self.closing
+            or t is None
+            or self.fd < 0
+            or self.spill
+            or self.min_interval
+            or t.get_write_buffer_size()
+            or t.is_closing()
+        ):
+            self.server._dirty()
             return
-        self.reliable.append(frame)
-        self.server._dirty()
+        parts: list[bytes] = []
+        if self.reliable:
+            parts.extend(self.reliable)
+            self.reliable.clear()
+        if self.heartbeat is not None:
+            parts.append(self.heartbeat)
+            self.heartbeat = None
+        frames = self.pending
+        parts.extend(frames.values())
+        frames.clear()
+        self.frames_sent += len(parts)
+        data = parts[0] if len(parts) == 1 else b"".join(parts)
+        try:
+            n = os.write(self.fd, data)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        except OSError:
+            n = 0  # a dead peer: the loop's write of the tail finds out and drops it
+        if n < len(data):
+            self.spill = data[n:]
+            self.server._dirty()
 
     def flush(self) -> None:
+        with self.server._lock:
+            self._flush()
+
+    def _flush(self) -> None:
         if self.paused or self.closing or self.transport is None:
             return
         parts: list[bytes] = []
+        spill = self.spill
+        if spill:
+            parts.append(spill)  # counted in frames_sent when write_now took it
+            self.spill = b""
         if self.reliable:
             parts.extend(self.reliable)
             self.reliable.clear()
@@ -220,7 +281,7 @@ class _Client(asyncio.Protocol):
                 parts.extend(self.pending.values())
                 self.pending.clear()
         if parts:
-            self.frames_sent += len(parts)
+            self.frames_sent += len(parts) - (1 if parts[0] is spill else 0)
             self.transport.write(parts[0] if len(parts) == 1 else b"".join(parts))
 
     def _timer_fired(self) -> None:
@@ -228,6 +289,10 @@ class _Client(asyncio.Protocol):
         self.flush()
 
     def subscribe(self, sub: P.Subscribe) -> None:
+        with self.server._lock:
+            self._subscribe(sub)
+
+    def _subscribe(self, sub: P.Subscribe) -> None:
         self.subscription = sub
         self.min_interval = 1.0 / sub.max_rate_hz if sub.max_rate_hz else 0.0
         self.next_send = 0.0
@@ -242,6 +307,10 @@ class _Client(asyncio.Protocol):
 
     def end(self, frame: bytes | None) -> None:
         """Send a last frame and hang up; a client too stalled to take it is aborted."""
+        with self.server._lock:
+            self._end(frame)
+
+    def _end(self, frame: bytes | None) -> None:
         if self.closing or self.transport is None:
             return
         self.closing = True
@@ -252,6 +321,9 @@ class _Client(asyncio.Protocol):
         if self.paused:
             t.abort()
             return
+        if self.spill:
+            t.write(self.spill)  # the rest of a frame already half sent
+            self.spill = b""
         if self.reliable:
             t.write(b"".join(self.reliable))
             self.reliable.clear()
@@ -337,6 +409,11 @@ class PoseServer:
         self._last_seq = 0
         self.published = 0
         self.dropped_clients = 0
+        # Guards the published state and every client's slots and writes, so that a
+        # publisher's thread may publish and write (`publish_now`) while the loop accepts,
+        # answers and flushes. Re-entrant: publishing a new device sends its frame.
+        self._lock = threading.RLock()
+        self._loop_thread = -1
 
     # ----- lifecycle ----------------------------------------------------------
     async def start(self) -> None:
@@ -344,6 +421,7 @@ class PoseServer:
             raise ProtocolError("PoseServer.start() called twice")
         self._started = True
         self._loop = asyncio.get_running_loop()
+        self._loop_thread = threading.get_ident()
         self._changed = asyncio.Event()
         try:
             if self._unix_path is not None:
@@ -407,8 +485,10 @@ class PoseServer:
         for srv in self._servers:
             srv.close()
         bye = P.encode_goodbye(P.GoodbyeCode.SHUTDOWN, "server shutting down")
-        for c in list(self._all):
-            c.end(bye)
+        with self._lock:
+            self._closed = True
+            for c in list(self._all):
+                c.end(bye)
         if self._all and self._changed is not None:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._wait_until(lambda: not self._all), _CLOSE_GRACE_S * 2)
@@ -447,8 +527,27 @@ class PoseServer:
         and never offered (the daemon publishes only each drain's newest): clients see
         them in their heartbeats' superseded count, as if this server had dropped them.
         """
-        if self._closed:
-            return
+        with self._lock:
+            if self._closed:
+                return
+            self._publish(pose, superseded)
+            if self._open:
+                self._dirty()
+
+    def publish_now(self, poses: list[tuple[Pose, int]]) -> None:
+        """From any thread: `publish` each (pose, superseded), then write them to every
+        client at once, from this thread, without waiting for the loop (`_Client.write_now`;
+        a client that cannot take them now gets them from the loop, latest wins as ever).
+        For a publisher that computes poses where its readings arrive (the daemon)."""
+        with self._lock:
+            if self._closed:
+                return
+            for pose, superseded in poses:
+                self._publish(pose, superseded)
+            for c in self._open:
+                c.write_now()
+
+    def _publish(self, pose: Pose, superseded: int) -> None:
         idx = self._device_index.get(pose.device_id)
         if idx is None:
             idx = self._add_device(pose.device_id)
@@ -460,10 +559,8 @@ class PoseServer:
         last[target] = frame
         self._last_seq = pose.seq
         self.published += 1
-        if self._open:
-            for c in self._open:
-                c.offer(target, frame, superseded)
-            self._dirty()
+        for c in self._open:
+            c.offer(target, frame, superseded)
 
     def publish_threadsafe(self, pose: Pose) -> None:
         """`publish` from another thread (wakes the loop; prefer batching on the loop)."""
@@ -472,18 +569,20 @@ class PoseServer:
     def publish_status(
         self, device_id: str, status: str, detail: str = "", t_ns: int | None = None
     ) -> None:
-        """Tell clients a device is `connected`, `stale` or `lost`. Every change is delivered."""
-        if self._closed:
-            return
-        idx = self._device_index.get(device_id)
-        if idx is None:
-            idx = self._add_device(device_id)
-        frame = P.encode_status(
-            idx, str(status), detail, time.monotonic_ns() if t_ns is None else t_ns
-        )
-        self._status_frames[idx] = frame
-        for c in self._open:
-            c.send_reliable(frame)
+        """Tell clients a device is `connected`, `stale` or `lost`. Every change is delivered.
+        May be called from a publisher's thread too."""
+        with self._lock:
+            if self._closed:
+                return
+            idx = self._device_index.get(device_id)
+            if idx is None:
+                idx = self._add_device(device_id)
+            frame = P.encode_status(
+                idx, str(status), detail, time.monotonic_ns() if t_ns is None else t_ns
+            )
+            self._status_frames[idx] = frame
+            for c in self._open:
+                c.send_reliable(frame)
 
     def _add_device(self, device_id: str) -> int:
         idx = len(self._device_frames)
@@ -502,22 +601,28 @@ class PoseServer:
 
     def _dirty(self) -> None:
         if self._flush_handle is None and not self._closed:
-            self._flush_handle = self._loop.call_soon(self._flush_all)
+            if threading.get_ident() == self._loop_thread:
+                self._flush_handle = self._loop.call_soon(self._flush_all)
+            else:
+                with contextlib.suppress(RuntimeError):  # the loop closed under a publisher
+                    self._flush_handle = self._loop.call_soon_threadsafe(self._flush_all)
 
     def _flush_all(self) -> None:
-        self._flush_handle = None
-        for c in self._open:
-            c.flush()
+        with self._lock:
+            self._flush_handle = None
+            for c in self._open:
+                c._flush()
 
     def flush(self) -> None:
         """Write what is pending now rather than at the end of this loop iteration.
 
         For a publisher that has published a whole batch (the daemon, once per drain).
         """
-        h = self._flush_handle
-        if h is not None:
-            h.cancel()
-            self._flush_all()
+        with self._lock:
+            h = self._flush_handle
+            if h is not None:
+                h.cancel()
+                self._flush_all()
 
     # ----- clients --------------------------------------------------------------
     def _loop_time(self) -> float:
@@ -531,6 +636,10 @@ class PoseServer:
         return True
 
     def _opened(self, c: _Client, version: int) -> None:
+        with self._lock:
+            self._opened_locked(c, version)
+
+    def _opened_locked(self, c: _Client, version: int) -> None:
         c.open = c.was_open = True
         hb_ms = round(self.heartbeat_s * 1000)
         c.reliable.append(P.encode_welcome(version, hb_ms, time.monotonic_ns()))
@@ -543,9 +652,10 @@ class PoseServer:
         self._dirty()
 
     def _unpublish(self, c: _Client) -> None:
-        if c in self._open:
-            self._open.remove(c)
-            self._notify()
+        with self._lock:
+            if c in self._open:
+                self._open.remove(c)
+                self._notify()
 
     def _forget(self, c: _Client, exc: Exception | None) -> None:
         self._unpublish(c)
@@ -639,18 +749,22 @@ class PoseServer:
             await asyncio.sleep(self.heartbeat_s)
             now = self._loop_time()
             t_ns = time.monotonic_ns()
-            for c in list(self._all):
-                if c.closing:
-                    continue
-                if not c.open:
-                    if now - c.connected_at > self.hello_timeout_s:
-                        c.fail(P.ErrorCode.TIMEOUT, "no HELLO in time")
-                    continue
-                if c.paused and now - c.paused_since > self.stall_timeout_s:
-                    c.fail(P.ErrorCode.TIMEOUT, f"not reading for {self.stall_timeout_s:g} s")
-                    continue
-                c.heartbeat = P.encode_heartbeat(t_ns, self._last_seq, c.superseded)
-            self._dirty()
+            with self._lock:
+                self._beat(now, t_ns)
+
+    def _beat(self, now: float, t_ns: int) -> None:
+        for c in list(self._all):
+            if c.closing:
+                continue
+            if not c.open:
+                if now - c.connected_at > self.hello_timeout_s:
+                    c.fail(P.ErrorCode.TIMEOUT, "no HELLO in time")
+                continue
+            if c.paused and now - c.paused_since > self.stall_timeout_s:
+                c.fail(P.ErrorCode.TIMEOUT, f"not reading for {self.stall_timeout_s:g} s")
+                continue
+            c.heartbeat = P.encode_heartbeat(t_ns, self._last_seq, c.superseded)
+        self._dirty()
 
     # ----- introspection ------------------------------------------------------------
     @property
