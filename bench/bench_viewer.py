@@ -104,7 +104,7 @@ def bench_fps() -> list[list[object]]:
     return rows
 
 
-def bench_pose_age() -> tuple[str, list[float]]:
+def bench_pose_age() -> tuple[str, list[float], list[float]]:
     """Poses published at 125 Hz by a real PoseServer; a 60 fps-capped loop draws the newest."""
     import asyncio
     import os
@@ -132,6 +132,7 @@ def bench_pose_age() -> tuple[str, list[float]]:
     asyncio.run_coroutine_threadsafe(server.start(), loop).result(5)
     task = asyncio.run_coroutine_threadsafe(produce(), loop)
     ages: list[float] = []
+    latched: list[float] = []
     client = PoseClient(path, reconnect=False)
     try:
         client.connect(5.0)
@@ -142,7 +143,10 @@ def bench_pose_age() -> tuple[str, list[float]]:
                 rem = clock.remaining()
                 if rem:
                     time.sleep(rem)
+                # Late latching, as ViewerWindow.frame does: the newest pose is sampled
+                # when the frame is due, right before its draw calls, not earlier.
                 latest = client.latest()
+                t_latch = time.monotonic_ns()
                 pose = latest.get(1)
                 if pose is None:
                     clock.tick()
@@ -150,13 +154,14 @@ def bench_pose_age() -> tuple[str, list[float]]:
                 r.draw(FrameState({t: p.rbt for t, p in latest.items()}))
                 r.finish()
                 ages.append((time.monotonic_ns() - pose.t_ns) / 1e6)
+                latched.append((t_latch - pose.t_ns) / 1e6)
                 clock.tick()
     finally:
         client.close()
         task.cancel()
         asyncio.run_coroutine_threadsafe(server.close(), loop).result(5)
         loop.call_soon_threadsafe(loop.stop)
-    return "PoseServer -> PoseClient over a Unix socket", ages
+    return "PoseServer -> PoseClient over a Unix socket", ages, latched
 
 
 def run() -> str:
@@ -168,12 +173,28 @@ def run() -> str:
         table(["mesh", "size", "per frame", "fps (median)", "fps (best)", "best frame"], rows),
         "",
     ]
-    how, ages = bench_pose_age()
+    how, ages, latched = bench_pose_age()
     if ages:
-        q = statistics.quantiles(ages, n=20)
+
+        def p(xs: list[float], k: int) -> str:
+            return f"{statistics.quantiles(xs, n=100)[k - 1]:.2f} ms"
+
+        draw = [a - b for a, b in zip(ages, latched, strict=True)]
         out += [
-            f"Pose age at draw time (1280x720 cube scene, 60 fps cap, poses at 125 Hz, {how}): "
-            f"median {statistics.median(ages):.2f} ms, p95 {q[-1]:.2f} ms, "
-            f"max {max(ages):.2f} ms over {len(ages)} frames.",
+            f"Pose age (1280x720 cube scene, 60 fps cap, poses at 125 Hz, {how}; the newest "
+            f"pose sampled right before the frame's draw calls, as `ViewerWindow.frame` "
+            f"does), {len(ages)} frames:",
+            "",
+            table(
+                ["pose age", "p50", "p99"],
+                [
+                    ["at the latch (sampled for drawing)", p(latched, 50), p(latched, 99)],
+                    ["at draw, frame finished (glFinish)", p(ages, 50), p(ages, 99)],
+                    ["  of which the draw itself", p(draw, 50), p(draw, 99)],
+                ],
+            ),
+            "",
+            "At the latch a pose is 0 to 8 ms old (poses every 8 ms, frames every 16.7): "
+            "half a pose period plus the stream's latency; the rest is llvmpipe drawing.",
         ]
     return "\n".join(out)
