@@ -181,7 +181,7 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
     from trackballd.stream import server as srv_mod
 
     stamps: dict[int, list[int]] = {}  # seq -> [tick, publish start, publish end, write s, e]
-    orig_flush = srv_mod._Client.flush
+    orig_flush = srv_mod._Client._flush
     now = time.monotonic_ns
 
     def flush(self: srv_mod._Client) -> None:
@@ -194,7 +194,7 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
             if st is not None and len(st) == 3:
                 st += [t0, t1]
 
-    srv_mod._Client.flush = flush  # type: ignore[method-assign]
+    srv_mod._Client._flush = flush  # type: ignore[method-assign]
     path = os.path.join(d, f"ins{rate}.sock")
     out = os.path.join(d, f"ins{rate}.npy")
     loop = asyncio.new_event_loop()
@@ -222,7 +222,7 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
         proc.wait(30)
         asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
     finally:
-        srv_mod._Client.flush = orig_flush  # type: ignore[method-assign]
+        srv_mod._Client._flush = orig_flush  # type: ignore[method-assign]
         loop.call_soon_threadsafe(loop.stop)
         t.join(10)
         loop.close()

@@ -10,11 +10,13 @@ import argparse
 import contextlib
 import logging
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, LogFormatError, TrackballdError
+from .options import add_token_options, read_token, tcp_arg
 
 log = logging.getLogger(__name__)
 
@@ -45,19 +47,6 @@ def parse_fps(text: str) -> float:
     return v
 
 
-def parse_tcp(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    try:
-        if not sep:
-            raise ValueError
-        p = int(port)
-        if not 0 < p < 65536:
-            raise ValueError
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--tcp must be HOST:PORT, got {text!r}") from None
-    return (host or "127.0.0.1", p)
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     v = sub.add_parser(
         "view",
@@ -65,15 +54,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Open a window drawing the newest pose from the daemon's stream every frame, "
             "with the arcball circle and a HUD. Keys: o/Tab next target, m arcball/trackball, "
-            "r reset, h HUD, q/Esc quit. With --local there is no daemon: left drag rotates, "
+            "t turntable, r reset, 1/3/7 front/right/top view (Ctrl: back/left/bottom), "
+            "9 iso, n nearest axis-aligned view, z/y undo/redo, space stop spin, "
+            "h HUD, q/Esc quit. With --local there is no daemon: left drag rotates, "
             "right drag translates, middle drag or the wheel zooms."
         ),
     )
     v.add_argument(
         "--socket", metavar="PATH", help="daemon's Unix socket (default: its standard path)"
     )
-    v.add_argument("--tcp", metavar="HOST:PORT", type=parse_tcp, help="connect over loopback TCP")
-    v.add_argument("--token", help="TCP auth token (default: from the environment / token file)")
+    v.add_argument("--tcp", metavar="HOST:PORT", type=tcp_arg, help="connect over TCP")
+    add_token_options(v, allow_inline=True)
     v.add_argument(
         "--model", metavar="FILE", type=Path, help="OBJ/STL/PLY/GLB model instead of the cube"
     )
@@ -84,7 +75,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--size", type=parse_size, default=(960, 720), help="window size WxH (default 960x720)"
     )
     v.add_argument(
-        "--local", action="store_true", help="no daemon: the mouse drives a local controller"
+        "--local",
+        action="store_true",
+        help="no daemon: the mouse drives a local controller, on the scene of the "
+        "configuration (the usual layers, or --config)",
+    )
+    v.add_argument(
+        "--config", type=Path, metavar="FILE", help="--local: the configuration file (TOML)"
     )
     v.add_argument("--no-vsync", action="store_true", help="do not wait for vertical sync")
     v.add_argument("--no-hud", action="store_true", help="start with the HUD hidden (h toggles)")
@@ -114,6 +111,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=run_render)
 
 
+def local_scene(config_path: Path | None) -> Any:
+    """`view --local`'s pipeline config: the scene (eye, objects, target) and mapping the
+    daemon would use, from the same configuration layers."""
+    from ..config import load_config
+
+    return load_config(config_path).pipeline_config()
+
+
 def run_view(args: argparse.Namespace) -> int:
     from ..viewer.scene import default_scene, model_scene
     from ..viewer.window import ViewerWindow, has_display
@@ -127,9 +132,9 @@ def run_view(args: argparse.Namespace) -> int:
         raise ConfigError("give --socket or --tcp, not both")
     source: object
     if args.local:
-        from ..viewer.local import LocalSource, local_config
+        from ..viewer.local import LocalSource
 
-        config = local_config()
+        config = local_scene(args.config)
         source = LocalSource(config)
         objects = config.objects
     else:
@@ -162,7 +167,7 @@ def _stream_source(args: argparse.Namespace) -> object:
     client = PoseClient(
         args.socket,
         tcp=args.tcp,
-        token=args.token,
+        token=read_token(args),
         reconnect=True,
         max_rate_hz=max(1, round(args.fps)) if args.fps else 0,
     )
@@ -180,13 +185,24 @@ def poses_to_render(path: str, read_poses: Any) -> list[Any]:
     first = ""
     with contextlib.suppress(OSError, UnicodeDecodeError), open(path, encoding="utf-8") as f:
         first = f.readline()
+    want = (
+        "want pose JSON lines (what 'trackballd tail --json' and 'trackballd replay LOG "
+        "--out FILE.jsonl' write) or a recording to replay"
+    )
+    if os.path.isfile(path) and os.path.getsize(path) == 0:
+        raise LogFormatError(f"the file is empty; {want}", path=path)
     if first.lstrip().startswith("{"):
         try:
             return list(read_poses(path))
         except LogFormatError as e:
             if not is_trackballd_log(first) or "no pose" not in str(e):
                 raise
-    return replay_poses(path)
+    try:
+        return replay_poses(path)
+    except LogFormatError as e:
+        if "not a recording" in str(e):
+            raise LogFormatError(f"neither poses nor a recording; {want}", path=path) from None
+        raise
 
 
 def replay_poses(path: str) -> list[Any]:
@@ -217,12 +233,14 @@ def replay_poses(path: str) -> list[Any]:
 
 
 def run_render(args: argparse.Namespace) -> int:
+    from ..viewer.headless import check_frames_out
     from ..viewer.playback import read_poses
     from ..viewer.render import render_poses
     from ..viewer.scene import model_scene
 
     if args.fps <= 0:
         raise ConfigError("--fps must be positive for render")
+    check_frames_out(args.out)
     poses = poses_to_render(args.poses, read_poses)
     scene = model_scene(args.model) if args.model else None
     n = render_poses(

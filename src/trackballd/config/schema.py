@@ -127,7 +127,9 @@ class DaemonSection(_Model):
 
     socket: PathValue = Field(default_factory=default_socket_path)
     log_level: LogLevel = "info"
-    record: PathValue | None = None  # append every reading and pose to this log
+    record: PathValue | None = None  # every reading, control and pose to this log
+    # An existing non-empty `record` file is refused at start unless this is true.
+    record_overwrite: bool = False
     stale_after_ms: Annotated[int, Field(ge=1, le=3_600_000)] = 1000
     # Readings closer together than this are handed to the pipeline in one batch
     # (0 = every read at once): bounds the loop's wakeups for 8 kHz devices.
@@ -194,6 +196,17 @@ class ButtonsSection(_Model):
     reset: ButtonList | None = None
     constrain: ButtonList | None = None
     toggle_mode: ButtonList | None = None
+    stop_spin: ButtonList | None = None
+    snap: ButtonList | None = None
+    undo: ButtonList | None = None
+    redo: ButtonList | None = None
+    view_front: ButtonList | None = None
+    view_back: ButtonList | None = None
+    view_left: ButtonList | None = None
+    view_right: ButtonList | None = None
+    view_top: ButtonList | None = None
+    view_bottom: ButtonList | None = None
+    view_iso: ButtonList | None = None
 
 
 AxisMap = Annotated[list[Annotated[int, Field(ge=0, le=5)]], Field(min_length=6, max_length=6)]
@@ -324,6 +337,40 @@ class SceneSection(_Model):
     target: Annotated[int, Field(ge=0)] = 1  # 0 = the eye, objects count from 1
     sphere_radius: Annotated[float, Field(gt=0, le=1)] = 0.25
     sphere_mapping: SphereMapping = "clamp"
+
+
+# ----- [controller] ----------------------------------------------------------------
+
+
+class ControllerSection(_Model):
+    """`[controller]`: navigation beyond the seed's balls (docs/controller.md). The
+    defaults change nothing: no inertia, no pivot, zoom along the view axis."""
+
+    up_axis: Vec3List = Field(default_factory=lambda: [0.0, 1.0, 0.0])  # turntable's up
+    pitch_limits_deg: Annotated[
+        list[Annotated[float, Field(ge=-90, le=90)]], Field(min_length=2, max_length=2)
+    ] = Field(default_factory=lambda: [-89.0, 89.0])
+    inertia: bool = False  # a released rotation drag keeps turning
+    damping: Annotated[float, Field(gt=0, le=60)] = 0.5  # inertia's time constant, seconds
+    pivot: Vec3List | None = None  # world point rotations turn about (unset: target origin)
+    zoom_to_cursor: bool = False  # wheel / zoom drag along the ray through the pointer
+    snap_duration_s: Annotated[float, Field(ge=0, le=10)] = 0.0  # 0: snap views jump
+    history: Annotated[int, Field(ge=0, le=10_000)] = 32  # undo: drags kept per target
+    tick_hz: Annotated[float, Field(ge=1, le=1000)] = 120.0  # daemon's rate while animating
+
+    @field_validator("up_axis")
+    @classmethod
+    def _nonzero_up(cls, v: list[float]) -> list[float]:
+        if math.hypot(*v) == 0.0:
+            raise ValueError("must be a non-zero vector [x, y, z]")
+        return v
+
+    @field_validator("pitch_limits_deg")
+    @classmethod
+    def _ordered(cls, v: list[float]) -> list[float]:
+        if v[0] > v[1]:
+            raise ValueError(f"give [low, high] with low <= high, got {v}")
+        return v
 
 
 # ----- [outputs.*] ----------------------------------------------------------------
@@ -476,6 +523,7 @@ class Config(_Model):
     devices: Annotated[list[DeviceEntry], Field(max_length=256)] = Field(default_factory=list)
     profiles: dict[ProfileKey, Profile] = Field(default_factory=dict)
     scene: SceneSection = Field(default_factory=SceneSection)
+    controller: ControllerSection = Field(default_factory=ControllerSection)
     outputs: OutputsSection = Field(default_factory=OutputsSection)
 
     _sources: tuple[Path, ...] = PrivateAttr(default=())
@@ -522,6 +570,10 @@ class Config(_Model):
                 per_device[device_id] = resolve_mapping(self.profiles, name)
         s = self.scene
         v = s.viewport
+        c = self.controller
+        up = c.up_axis
+        lim = c.pitch_limits_deg
+        pv = c.pivot
         return PipelineConfig(
             viewport=Viewport(v.width, v.height, v.fovy_deg, v.z_near, v.z_far),
             eye=s.eye.to_rigtform(),
@@ -531,7 +583,27 @@ class Config(_Model):
             sphere_mapping=s.sphere_mapping,
             mapping=resolve_mapping(self.profiles, None),
             devices=MappingProxyType(per_device),
+            up_axis=(up[0], up[1], up[2]),
+            pitch_limits_deg=(lim[0], lim[1]),
+            inertia=c.inertia,
+            damping_s=c.damping,
+            pivot=None if pv is None else (pv[0], pv[1], pv[2]),
+            zoom_to_cursor=c.zoom_to_cursor,
+            snap_duration_s=c.snap_duration_s,
+            history=c.history,
         )
+
+
+def _hid_profile_hint(name: str) -> str:
+    """A HID decoding profile named where a [profiles] table belongs: say where it goes."""
+    from ..devices.hid.profiles import BUILTIN_PROFILES
+
+    if any(p.name == name.lower() for p in BUILTIN_PROFILES):
+        return (
+            f". {name!r} is a HID decoding profile (what the descriptor gets wrong), not a "
+            f"[profiles] table: it goes in the URL, hid://VID:PID?profile={name.lower()}"
+        )
+    return ""
 
 
 def cross_key_problems(config: Config) -> list[tuple[Key, str]]:
@@ -588,13 +660,19 @@ def cross_key_problems(config: Config) -> list[tuple[Key, str]]:
                 (
                     ("devices", i, what),
                     f"device id {did!r} is already used by devices[{seen[did]}]; "
-                    "give one of them a distinct id",
+                    'give one of them a distinct id (id = "..." in its [[devices]] table; '
+                    "on the command line --device URL#ID)",
                 )
             )
         else:
             seen[did] = i
         if d.profile is not None and _profile_lookup(config.profiles, d.profile) is None:
-            out.append((("devices", i, "profile"), f"no profile {d.profile!r}; {_known(config)}"))
+            out.append(
+                (
+                    ("devices", i, "profile"),
+                    f"no profile {d.profile!r}; {_known(config)}{_hid_profile_hint(d.profile)}",
+                )
+            )
 
     for key, prof in config.profiles.items():
         chain = [key]

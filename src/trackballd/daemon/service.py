@@ -24,18 +24,21 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config import Config, DeviceEntry, diff_devices
+from ..config import Config, DeviceEntry, OpentrackOutput, SpnavOutput, diff_devices
 from ..controller import EYE_TARGET, Pipeline, Pose
 from ..devices.base import ReconnectingSource
 from ..devices.logfile import ControlRecord, LogWriter
-from ..devices.readings import DeviceStatus, Reading, RelativeMotion, Status
+from ..devices.readings import DeviceStatus, Reading, RelativeMotion, Status, Tick
 from ..devices.urls import open_url
 from ..errors import ConfigError, RecordingError, TrackballdError
+from ..geometry import RigTForm
 from ..record.configjson import pipeline_config_to_json
 from ..record.recorder import (
     config_control,
     mode_control,
+    nav_control,
     pose_record,
+    recording_path,
     reset_control,
     target_control,
     viewport_control,
@@ -111,18 +114,50 @@ def config_meta(config: Config, pipeline: Pipeline) -> dict[str, Any]:
     }
 
 
+def reload_notes(old: Config, new: Config) -> list[str]:
+    """What a reload from `old` to `new` cannot apply live, one line per key.
+
+    Applied live: `[[devices]]`, profiles, the scene, `daemon.log_level`,
+    `daemon.stale_after_ms`, `[outputs.opentrack]`, `[outputs.spnav]`."""
+    notes = []
+    for key in ("socket", "record", "record_overwrite"):
+        if getattr(old.daemon, key) != getattr(new.daemon, key):
+            notes.append(f"daemon.{key}: changed; takes effect at the next restart")
+    if old.daemon.coalesce_us != new.daemon.coalesce_us:
+        notes.append(
+            "daemon.coalesce_us: changed; applies to devices opened from now on "
+            "(the others at the next restart)"
+        )
+    for key in ("tcp", "token"):
+        if getattr(old.outputs.stream, key) != getattr(new.outputs.stream, key):
+            notes.append(f"outputs.stream.{key}: changed; takes effect at the next restart")
+    for section in ("websocket", "osc"):
+        if getattr(old.outputs, section) != getattr(new.outputs, section):
+            notes.append(f"outputs.{section}: changed; takes effect at the next restart")
+    return notes
+
+
 class Daemon:
     """`trackballd run`. Build with a loaded `Config`; `await run()` until stopped.
 
     `reload` is called on SIGHUP and returns the new `Config` (raising
-    `ConfigError` keeps the running one).
+    `ConfigError` keeps the running one). With `follow_log_level` a reload applies
+    `daemon.log_level` to the root logger.
     """
 
-    def __init__(self, config: Config, *, reload: Callable[[], Config] | None = None) -> None:
+    def __init__(
+        self,
+        config: Config,
+        *,
+        reload: Callable[[], Config] | None = None,
+        follow_log_level: bool = True,
+    ) -> None:
         if not config.devices:
             config = config.model_copy(update={"devices": [DeviceEntry(url=DEFAULT_DEVICE)]})
         self.config = config
         self._reload = reload
+        self._reloading: asyncio.Task[None] | None = None
+        self._follow_log_level = follow_log_level  # False: -v/-q set the level
         self.pipeline = Pipeline(config.pipeline_config())
         self.server: PoseServer | None = None
         self.opentrack: OpenTrackOutput | None = None
@@ -150,6 +185,12 @@ class Daemon:
         # on, every batch goes through the loop (_push -> _drain). TRACKBALLD_DIRECT_PATH=0
         # turns it off (benchmarks compare the two; a way to bisect a problem).
         self.direct = os.environ.get("TRACKBALLD_DIRECT_PATH", "1") != "0"
+        # Ticks: the pipeline's clock while something moves on its own (spin, snap, held puck)
+        self._tick_handle: asyncio.TimerHandle | None = None
+        self._state_key: tuple[Any, ...] | None = None
+        self._tick_seq = 0
+        self.ticks = 0
+        self._tick_asked = False  # a device thread asked the loop to schedule ticks
 
     # ----- lifecycle -----------------------------------------------------------
     async def run(self) -> int:
@@ -159,7 +200,7 @@ class Daemon:
             log.debug("timer slack left at the system default")
         for sig in (signal.SIGTERM, signal.SIGINT):
             self._loop.add_signal_handler(sig, self.stop)
-        self._loop.add_signal_handler(signal.SIGHUP, self._on_sighup_locked)
+        self._loop.add_signal_handler(signal.SIGHUP, self._on_sighup)
         try:
             # A bad device URL is a config error: say so before anything is listening.
             for i, entry in enumerate(self.config.devices):
@@ -167,8 +208,13 @@ class Daemon:
                     open_url(entry.url, device_id=entry.device_id)
                 except TrackballdError as e:
                     raise ConfigError(f"devices[{i}].url = {entry.url!r}: {e}") from None
-            await self._start_outputs()
+            # Before anything listens: a run that was asked to record and cannot is
+            # refused, not run without its recording.
             self._start_recording()
+            await self._start_outputs()
+            if self.server is not None:
+                self.server.scene_provider = self._scene_poses
+            self._publish_state()
             for entry in self.config.devices:
                 self._start_device(entry)
             log.info(
@@ -205,24 +251,9 @@ class Daemon:
         )
         await self.server.start()
         if out.opentrack.enabled:
-            o = out.opentrack
-            self.opentrack = OpenTrackOutput(
-                o.host,
-                o.port,
-                target=self.pipeline.target if self.pipeline.target != EYE_TARGET else 1,
-                cm_per_unit=o.cm_per_unit,
-                max_rate_hz=o.max_rate_hz,
-            )
-            log.info("opentrack output to %s:%d", o.host, o.port)
+            self.opentrack = self._make_opentrack(out.opentrack, self.pipeline)
         if out.spnav.enabled:
-            from ..stream.spnav import SpnavServer
-
-            s = out.spnav
-            self.spnav = SpnavServer(
-                os.fspath(s.socket), rate_hz=s.rate_hz, sensitivity=s.sensitivity
-            )
-            await self.spnav.start()
-            log.info("spacenavd-compatible output on %s", s.socket)
+            self.spnav = await self._make_spnav(out.spnav)
         if out.websocket.enabled:
             from ..stream.webserver import WebServer
 
@@ -249,6 +280,27 @@ class Daemon:
                 bridge_target=self.pipeline.target if o2.bridge_quat else None,
             )
             log.info("OSC output to %s", o2.send_to)
+
+    @staticmethod
+    def _make_opentrack(o: OpentrackOutput, pipeline: Pipeline) -> OpenTrackOutput:
+        ot = OpenTrackOutput(
+            o.host,
+            o.port,
+            target=pipeline.target if pipeline.target != EYE_TARGET else 1,
+            cm_per_unit=o.cm_per_unit,
+            max_rate_hz=o.max_rate_hz,
+        )
+        log.info("opentrack output to %s:%d", o.host, o.port)
+        return ot
+
+    @staticmethod
+    async def _make_spnav(s: SpnavOutput) -> Any:
+        from ..stream.spnav import SpnavServer
+
+        server = SpnavServer(os.fspath(s.socket), rate_hz=s.rate_hz, sensitivity=s.sensitivity)
+        await server.start()
+        log.info("spacenavd-compatible output on %s", s.socket)
+        return server
 
     def _osc_follow_target(self) -> None:
         """opentrack's /bridge/quat follows the selected target (when it is on)."""
@@ -279,23 +331,26 @@ class Daemon:
         )
 
     def _start_recording(self) -> None:
-        path = self.config.daemon.record
-        if path is None:
+        d = self.config.daemon
+        if d.record is None:
             return
-        try:
-            # 20 ms, not the 100 ms the guarantee allows: a loaded machine may starve the
-            # loop for a while after a pose went out, and that time is lost on kill -9 too.
-            self.recorder = LogWriter(
-                path, config_meta(self.config, self.pipeline), flush_interval_ns=RECORD_FLUSH_NS
-            )
-        except RecordingError as e:
-            log.error("%s; running without recording", e)
-            return
+        path = recording_path(d.record, overwrite=d.record_overwrite)
+        # 20 ms, not the 100 ms the guarantee allows: a loaded machine may starve the
+        # loop for a while after a pose went out, and that time is lost on kill -9 too.
+        # A RecordingError here ends the start-up (exit 2).
+        self.recorder = LogWriter(
+            path, config_meta(self.config, self.pipeline), flush_interval_ns=RECORD_FLUSH_NS
+        )
         log.info("recording to %s", path)
 
     async def _shutdown(self) -> None:
         with self._lock:
             self.direct = False  # a reader that outlives its join must not feed from here on
+        if self._reloading is not None and not self._reloading.done():
+            await self._reloading  # a reload half applied would leave outputs open
+        if self._tick_handle is not None:
+            self._tick_handle.cancel()
+            self._tick_handle = None
         for r in list(self.runners.values()):
             r.source.stop()
         for r in list(self.runners.values()):
@@ -417,6 +472,14 @@ class Daemon:
             self._superseded.clear()
             if self.recorder is not None:
                 self._flush_recording()
+            self._publish_state()
+            if self.pipeline.animating and self._tick_handle is None and not self._tick_asked:
+                # Ticks are timed on the loop: ask it once (a release that starts a spin).
+                self._tick_asked = True
+                loop = self._loop
+                if loop is not None:
+                    with contextlib.suppress(RuntimeError):
+                        loop.call_soon_threadsafe(self._ask_tick)
             return True
 
     def _drain(self) -> None:
@@ -438,6 +501,59 @@ class Daemon:
             self.osc.flush()  # one bundle per drain
         if self.recorder is not None:
             self._flush_recording()
+        self._publish_state()
+        self._schedule_tick()
+
+    def _scene_poses(self) -> list[RigTForm]:
+        """Every target's pose now, moved or not (the eye first): what a client that
+        connects gets in SCENE frames, so it draws the daemon's scene, not its defaults."""
+        poses = self.pipeline.poses()
+        return [poses[t] for t in range(len(poses))]
+
+    def _publish_state(self) -> None:
+        """Target, mode, pivot and spin to clients when one of them changed."""
+        if self.server is None:
+            return
+        pl = self.pipeline
+        spin = pl.spin
+        key = (
+            pl.target,
+            len(pl.config.objects) + 1,
+            pl.mode(),
+            pl.pivot,
+            0.0 if spin is None else spin.speed,
+            pl.animating,
+        )
+        if key == self._state_key:
+            return
+        self._state_key = key
+        self.server.publish_state(P.State(*key, t_ns=time.monotonic_ns()))
+
+    def _schedule_tick(self) -> None:
+        """Feed a Tick one output period from now while the pipeline animates (only then:
+        an idle daemon wakes for nothing). Ticks go through _process like readings, so they
+        are recorded and a replay reproduces a spin bit for bit."""
+        if self._tick_handle is not None or self._loop is None or not self.pipeline.animating:
+            return
+        period = 1.0 / self.config.controller.tick_hz
+        self._tick_handle = self._loop.call_later(period, self._on_tick)
+
+    def _on_tick(self) -> None:
+        with self._lock:  # stamped and queued while no device thread feeds (direct path)
+            self._tick_handle = None
+            if not self.pipeline.animating:
+                return
+            self._tick_seq += 1
+            self.ticks += 1
+            # queued behind what the devices delivered, so time never runs backwards in the log
+            self._queue.append([Tick(t_ns=time.monotonic_ns(), seq=self._tick_seq)])
+            self._drain_locked()
+
+    def _ask_tick(self) -> None:
+        """On the loop, for a device thread whose batch set something moving."""
+        with self._lock:
+            self._tick_asked = False
+            self._schedule_tick()
 
     def _process(self, batch: list[Reading]) -> None:
         if not batch:
@@ -478,7 +594,7 @@ class Daemon:
                     server.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
                 if self.web is not None:
                     self.web.publish_status(r.device_id, r.status.value, r.detail, r.t_ns)
-            elif spnav is not None:
+            elif spnav is not None and not isinstance(r, Tick):
                 self._buttons_changed(r.device_id, r.buttons)
             try:
                 poses = feed(r)
@@ -592,39 +708,123 @@ class Daemon:
             if msg.eye is not None:
                 poses = pipeline.set_eye(msg.eye)
             ctl = viewport_control(now, vp, msg.eye)
-        else:  # the protocol layer only hands us the four kinds above
+        elif isinstance(msg, P.Navigate):
+            # "clear_pivot" on the wire is navigate("pivot", pivot=None) here
+            action = "pivot" if msg.action == "clear_pivot" else msg.action
+            poses = pipeline.navigate(action, view=msg.view, pivot=msg.pivot, t_ns=now)
+            ctl = nav_control(now, action, msg.view, msg.pivot)
+        else:  # the protocol layer only hands us the kinds above
             raise ValueError(f"unsupported control message {type(msg).__name__}")
         log.info("control: %s", ctl.op)
         if self.recorder is not None:
             self._record(ctl)
         for p in poses:
             self._publish(p)
+        self._publish_state()
         self._web_state()
         if self.osc is not None:
             self._osc_follow_target()
             self.osc.flush()
+        self._schedule_tick()
 
     # ----- reload and housekeeping ---------------------------------------------
-    def _on_sighup_locked(self) -> None:
-        with self._lock:
-            self._on_sighup()
-
     def _on_sighup(self) -> None:
         if self._reload is None:
             log.info("SIGHUP: no configuration source to reload")
             return
+        assert self._loop is not None
+        if self._reloading is not None and not self._reloading.done():
+            log.warning("SIGHUP: a reload is still in progress; this one is ignored")
+            return
+        self._reloading = self._loop.create_task(self._guarded_reload())
+
+    async def _guarded_reload(self) -> None:
+        try:
+            await self._reload_config()
+        except Exception:  # a bug in a reload must not end the daemon, nor pass unseen
+            log.exception("SIGHUP: reload failed; the running configuration stays")
+
+    async def _reload_config(self) -> None:
+        """SIGHUP, all or nothing: the new configuration is checked whole (the file, every
+        device URL, the pipeline, the outputs to start) before anything running is touched;
+        on any error the running configuration stays, and the log says why."""
+        assert self._reload is not None
         try:
             new = self._reload()
-        except ConfigError as e:
+            if not new.devices:
+                new = new.model_copy(update={"devices": [DeviceEntry(url=DEFAULT_DEVICE)]})
+            for i, entry in enumerate(new.devices):
+                try:
+                    open_url(entry.url, device_id=entry.device_id)
+                except TrackballdError as e:
+                    raise ConfigError(f"devices[{i}].url = {entry.url!r}: {e}") from None
+            pipeline = Pipeline(new.pipeline_config())
+        except (TrackballdError, ValueError) as e:
             log.error("SIGHUP: configuration not reloaded, keeping the running one: %s", e)
             return
-        if not new.devices:
-            new = new.model_copy(update={"devices": [DeviceEntry(url=DEFAULT_DEVICE)]})
+        old_cfg = self.config
+        notes = reload_notes(old_cfg, new)
+        # Outputs to (re)start are started before the switch, so that one that cannot
+        # start (a socket in use) leaves everything as it was.
+        o_old, o_new = old_cfg.outputs, new.outputs
+        opentrack_changed = o_old.opentrack != o_new.opentrack
+        spnav_changed = o_old.spnav != o_new.spnav
+        new_spnav: Any = None
+        try:
+            if spnav_changed and o_new.spnav.enabled:
+                if self.spnav is not None and o_old.spnav.socket == o_new.spnav.socket:
+                    await self.spnav.close()  # the same path: the old one must let go first
+                    self.spnav = None
+                new_spnav = await self._make_spnav(o_new.spnav)
+            new_opentrack = (
+                self._make_opentrack(o_new.opentrack, pipeline)
+                if opentrack_changed and o_new.opentrack.enabled
+                else None
+            )
+        except (TrackballdError, OSError, ValueError) as e:
+            if new_spnav is not None:
+                await new_spnav.close()
+            log.error(
+                "SIGHUP: configuration not reloaded, keeping the running one: "
+                "cannot start an output: %s",
+                e,
+            )
+            if o_old.spnav.enabled and self.spnav is None:
+                # Its socket had to be let go before the new one could take the path.
+                log.error("SIGHUP: outputs.spnav: stopped (the new one could not start)")
+            return
+        with self._lock:  # a device thread may be feeding the old pipeline (direct path)
+            self._switch(new, pipeline)
+        if opentrack_changed:
+            if self.opentrack is not None:
+                self.opentrack.close()
+            self.opentrack = new_opentrack
+            log.info(
+                "SIGHUP: outputs.opentrack: %s",
+                "started" if new_opentrack is not None else "stopped",
+            )
+        if spnav_changed:
+            if self.spnav is not None:
+                await self.spnav.close()
+            self.spnav = new_spnav
+            self._buttons.clear()
+            log.info("SIGHUP: outputs.spnav: %s", "started" if new_spnav is not None else "stopped")
+        if old_cfg.daemon.log_level != new.daemon.log_level:
+            if self._follow_log_level:
+                logging.getLogger().setLevel(new.daemon.log_level.upper())
+                log.info("SIGHUP: daemon.log_level: now %s", new.daemon.log_level)
+            else:
+                log.info("SIGHUP: daemon.log_level: not applied (-v/-q on the command line wins)")
+        for note in notes:
+            log.warning("SIGHUP: %s", note)
+
+    def _switch(self, new: Config, pipeline: Pipeline) -> None:
+        """Commit a checked configuration: the new pipeline (carrying the scene over) and
+        the device changes."""
         diff = diff_devices(self.config, new)
         # The scene goes on from where it is; only the mappings and home poses change.
         old = self.pipeline
         poses = old.poses()
-        pipeline = Pipeline(new.pipeline_config())
         n = len(pipeline.config.objects)
         carried = n == len(old.config.objects)
         selected = carried and old.target <= n
@@ -658,10 +858,11 @@ class Daemon:
             log.info("SIGHUP: opening %s (%s)", dev_id, entry.url)
             try:
                 self._start_device(entry)
-            except TrackballdError as e:
+            except TrackballdError as e:  # checked above; a race with the filesystem
                 log.error("SIGHUP: %s: %s", dev_id, e)
         self._web_state()
         self._osc_follow_target()
+        self._publish_state()  # the new pipeline's target, mode and object count
         log.info(
             "SIGHUP: reloaded (%d added, %d removed, %d changed, %d unchanged)",
             len(diff.added),

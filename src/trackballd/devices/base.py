@@ -236,6 +236,7 @@ class ReconnectingSource:
     def readings(self) -> Iterator[list[Reading]]:
         """Batches of readings; status changes arrive as `DeviceStatus` in the batches."""
         ever_connected = False
+        waiting_said = False
         failures = 0  # open attempts since the device was last open
         last_reason = ""
         prev_delay = 0.0
@@ -252,7 +253,13 @@ class ReconnectingSource:
                 failures += 1
                 delay = self.backoff.next_delay()
                 reason = str(e)
-                if reason != last_reason:
+                if not ever_connected and not waiting_said:
+                    # Once at WARNING, so that even -q says the device is awaited, not
+                    # silently absent (a wrong VID:PID, an unplugged cable).
+                    waiting_said = True
+                    last_reason = reason
+                    log.warning("%s: cannot open (%s); waiting for it", self.device_id, reason)
+                elif reason != last_reason:
                     log.info(
                         "%s: cannot open (%s); retrying in %.2fs", self.device_id, reason, delay
                     )

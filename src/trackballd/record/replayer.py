@@ -573,8 +573,16 @@ class Replayer:
         if (r := rows()) is not None:
             yield _ROWS, run_dev, r
 
-    def run_offline(self, sink: PoseSink, *, overlap: bool = True) -> ReplayStats:
+    def run_offline(
+        self,
+        sink: PoseSink,
+        *,
+        should_stop: Callable[[], bool] = lambda: False,
+        overlap: bool = True,
+    ) -> ReplayStats:
         """Every record as fast as possible; poses to `sink` (closed by the caller).
+        `should_stop` is asked after every run and every 256 other records (Ctrl-C ends
+        the replay early).
 
         `overlap`: parse in a second thread while this one feeds the pipeline and the
         sink (zlib and numpy release the GIL, so the two stages overlap on two cores).
@@ -601,8 +609,11 @@ class Replayer:
                         poses = self._feed(b)
                         st.poses += len(poses)
                         sink.add_poses(poses)
-                if progress is not None and (kind is _ROWS or k & 255 == 0):
-                    progress(rec.fraction(), st.readings)
+                if kind is _ROWS or k & 255 == 0:
+                    if progress is not None:
+                        progress(rec.fraction(), st.readings)
+                    if should_stop():
+                        break
         finally:
             close = getattr(segments, "close", None)
             if close is not None:

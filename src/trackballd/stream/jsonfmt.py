@@ -2,7 +2,7 @@
 
 One object per line, keys in this order:
 
-    {"seq":12,"t_ns":1500000,"device":"sim0","target":1,"t":[0.0,0.0,0.0],"q":[1.0,0.0,0.0,0.0]}
+    {"seq":12,"t_ns":1500000,"device":"sim://demo","target":1,"t":[0.0,0.0,0.0],"q":[1.0,0.0,0.0,0.0]}
 
 `q` is scalar first (w, x, y, z). Floats are written with `repr` (shortest
 round-trip form), so `pose_from_json(pose_to_json(p)) == p` bit for bit.
@@ -36,6 +36,19 @@ def pose_to_json(p: Pose) -> str:
         },
         separators=(",", ":"),
         allow_nan=False,
+        ensure_ascii=False,
+    )
+
+
+def status_to_json(device: str, status: str, detail: str, t_ns: int) -> str:
+    """A device status change as `tail --json` prints it among the poses (no newline):
+
+        {"event":"status","device":"sim://demo","status":"lost","detail":"...","t_ns":...}
+
+    Pose readers skip these lines (they have "event" and no "seq")."""
+    return json.dumps(
+        {"event": "status", "device": device, "status": status, "detail": detail, "t_ns": t_ns},
+        separators=(",", ":"),
         ensure_ascii=False,
     )
 
@@ -84,9 +97,9 @@ def pose_from_json(line: str, *, path: str | None = None, lineno: int | None = N
 
 
 def read_pose_lines(lines: Iterable[str], *, path: str | None = None) -> Iterator[Pose]:
-    """Poses from JSON lines; blank lines are skipped."""
+    """Poses from JSON lines; blank lines and `tail --json`'s status lines are skipped."""
     for i, line in enumerate(lines, 1):
-        if line.strip():
+        if line.strip() and not line.startswith('{"event":'):
             yield pose_from_json(line, path=path, lineno=i)
 
 

@@ -13,13 +13,30 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
-from ..controller.config import Mode, PipelineConfig, Viewport
+from ..controller.config import MODES, Mode, PipelineConfig, Viewport
 from ..controller.pose import EYE_TARGET, Pose
 from ..errors import ProtocolError
 from ..geometry import RigTForm
 from .viewmath import Sphere, arcball_sphere
 
-Action = Literal["next_target", "toggle_mode", "reset"]
+Action = Literal[
+    "next_target",
+    "toggle_mode",
+    "reset",
+    "turntable",
+    "snap",
+    "view_front",
+    "view_back",
+    "view_left",
+    "view_right",
+    "view_top",
+    "view_bottom",
+    "view_iso",
+    "undo",
+    "redo",
+    "stop_spin",
+]
+NAV_ACTIONS: tuple[str, ...] = ("undo", "redo", "stop_spin")
 Clock = Callable[[], int]
 
 log = logging.getLogger(__name__)
@@ -49,6 +66,9 @@ class ViewSource(Protocol):
 
     def scroll(self, clicks: float) -> None: ...
 
+    def set_pivot(self, point: tuple[float, float, float] | None) -> None:
+        """Rotations turn about this world point (None: each target's origin)."""
+
     def close(self) -> None: ...
 
 
@@ -62,8 +82,9 @@ def next_target(current: int, n_objects: int) -> int:
 
 
 def toggle_mode(mode: str) -> Mode:
-    """arcball <-> trackball (rolling, a device property, toggles to arcball)."""
-    return "trackball" if mode == "arcball" else "arcball"
+    """The next of the controller's modes (`m`): arcball, trackball, rolling, ..., arcball."""
+    i = MODES.index(mode) if mode in MODES else -1
+    return MODES[(i + 1) % len(MODES)]
 
 
 class PoseClientLike(Protocol):
@@ -86,6 +107,10 @@ class PoseClientLike(Protocol):
     def select_target(self, target: int) -> object: ...
 
     def set_mode(self, mode: str) -> object: ...
+
+    def navigate(
+        self, action: str, view: str | None = None, pivot: tuple[float, float, float] | None = None
+    ) -> object: ...
 
     def close(self) -> object: ...
 
@@ -119,16 +144,34 @@ class StreamSource:
 
     def poll(self) -> Snapshot:
         latest = dict(self.client.latest())  # non-blocking: whatever arrived last
-        poses = {t: p.rbt for t, p in latest.items()}
+        # the daemon's scene as it was when we connected (every target, moved or not),
+        # under what has been streamed since
+        poses = dict(getattr(self.client, "scene", None) or {})
+        poses.update((t, p.rbt) for t, p in latest.items())
         newest = max(latest.values(), key=lambda p: p.t_ns, default=None)
+        state = getattr(self.client, "state", None)
+        pivot = None
+        if state is not None:  # the daemon's word, not this viewer's last requests
+            self.target = state.target
+            self.mode = state.mode
+            self._n_objects = state.n_targets - 1
+            pivot = state.pivot
         self._n_objects = max(self._n_objects, max(poses, default=0))
         eye = poses.get(EYE_TARGET, self._default_eye)
-        centre = RigTForm() if self.target == EYE_TARGET else poses.get(self.target, RigTForm())
+        vp = self.viewport
+        sphere: Sphere | None
+        if pivot is None and self.target == EYE_TARGET:
+            # the controller's ball for the eye sits at the window centre
+            r = self._radius_fraction * min(vp.width, vp.height)
+            sphere = ((vp.width - 1) / 2.0, (vp.height - 1) / 2.0, r)
+        else:
+            centre = RigTForm(pivot) if pivot is not None else poses.get(self.target, RigTForm())
+            sphere = arcball_sphere(eye, centre, vp, self._radius_fraction)
         device = "" if newest is None else newest.device_id
         return Snapshot(
             poses=poses,
             newest_t_ns=None if newest is None else newest.t_ns,
-            sphere=arcball_sphere(eye, centre, self.viewport, self._radius_fraction),
+            sphere=sphere,
             device=device,
             status=self._status(device),
             mode=self.mode,
@@ -168,12 +211,26 @@ class StreamSource:
             self._request("mode", lambda: self.client.set_mode(mode))
         elif action == "reset":
             self._request("reset", self.client.reset)
+        elif action == "turntable":
+            self.mode = "turntable"
+            self._request("mode", lambda: self.client.set_mode("turntable"))
+        elif action == "snap" or action.startswith("view_"):
+            view = "nearest" if action == "snap" else action[len("view_") :]
+            self._request("snap", lambda: self.client.navigate("snap", view))
+        elif action in NAV_ACTIONS:
+            self._request(action, lambda: self.client.navigate(action))
 
     def pointer(self, x: float, y: float, buttons: int) -> None:
         pass  # the daemon's devices move things; the window's mouse does not
 
     def scroll(self, clicks: float) -> None:
         pass
+
+    def set_pivot(self, point: tuple[float, float, float] | None) -> None:
+        if point is None:
+            self._request("pivot", lambda: self.client.navigate("clear_pivot"))
+        else:
+            self._request("pivot", lambda: self.client.navigate("pivot", None, point))
 
     def close(self) -> None:
         self.client.close()
