@@ -511,7 +511,9 @@ class Replayer:
             sink.add_poses(out)
 
     # -- offline --------------------------------------------------------------------
-    def _segments(self) -> Iterator[tuple[str, Any, Any]]:
+    def _segments(
+        self, should_stop: Callable[[], bool] = lambda: False
+    ) -> Iterator[tuple[str, Any, Any]]:
         """The recording, parsed, in order: (_ROWS, device, rows) for a run of relative
         readings (at most `max_run`), (_ITEM, line, record) for anything else. Pure
         parsing: it touches neither the pipeline nor the stats, so it may run in another
@@ -542,7 +544,9 @@ class Replayer:
             return out
 
         max_run = self.max_run
-        for line, item in self.recording.items():
+        for k, (line, item) in enumerate(self.recording.items(), 1):
+            if k & 255 == 0 and should_stop():
+                break  # what was read so far still goes through the pipeline
             tp = type(item)
             if tp is RelBlock:
                 blk: RelBlock = item  # type: ignore[assignment]
@@ -592,7 +596,8 @@ class Replayer:
         t0 = time.perf_counter()
         rec = self.recording
         progress = self.progress
-        segments = _overlapped(self._segments()) if overlap else self._segments()
+        parsed = self._segments(should_stop)
+        segments = _overlapped(parsed) if overlap else parsed
         try:
             for k, (kind, a, b) in enumerate(segments, 1):
                 if kind is _ROWS:

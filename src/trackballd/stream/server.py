@@ -343,7 +343,8 @@ class PoseServer:
     A non-loopback host needs `token`; when `token` is set every TCP client
     must present it (Unix clients are authenticated by the socket's 0600 mode
     and their uid instead). All methods must be called from the server's event
-    loop, except `publish_threadsafe`.
+    loop, except `publish_threadsafe`, `publish_now`, `publish_status` and
+    `publish_state` (any thread; the server's lock orders them with the loop's work).
     """
 
     def __init__(
