@@ -79,8 +79,11 @@ def _client_main(mode: str, path: str, out: str) -> None:
             for p in c:
                 if p.target == STOP_TARGET:
                     break
-                rows.append((p.seq, p.t_ns, now()))
-    np.save(out, np.array(rows, dtype=np.int64).reshape(-1, 3))
+                # _last_rx: when the read holding this pose returned (CLOCK_MONOTONIC, s);
+                # the breakdown splits the kernel's delivery from the client's decoding.
+                rows.append((p.seq, p.t_ns, now(), int(c._last_rx * 1e9)))
+    width = 3 if mode == "bare" else 4
+    np.save(out, np.array(rows, dtype=np.int64).reshape(-1, width))
 
 
 # ----- producer ---------------------------------------------------------------------------
@@ -134,9 +137,9 @@ def _run_bare(rate: int, d: str) -> np.ndarray:
     return np.load(out)
 
 
-def _run_server(rate: int, d: str) -> tuple[np.ndarray, dict[int, int], int]:
-    path = os.path.join(d, f"srv{rate}.sock")
-    out = os.path.join(d, f"srv{rate}.npy")
+def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, dict[int, int], int]:
+    path = os.path.join(d, f"srv{rate}{direct}.sock")
+    out = os.path.join(d, f"srv{rate}{direct}.npy")
     loop = asyncio.new_event_loop()
     server = PoseServer(unix_path=path)
     t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
@@ -152,9 +155,15 @@ def _run_server(rate: int, d: str) -> tuple[np.ndarray, dict[int, int], int]:
             published[seq] = time.monotonic_ns()
             server.publish(Pose(seq, tick_ns, "bench", 1, ident))
 
+    def publish_now(batch: list[tuple[int, int]]) -> None:
+        t = time.monotonic_ns()
+        for seq, _ in batch:
+            published[seq] = t
+        server.publish_now([(Pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch])
+
     n = _produce(
         rate,
-        lambda b: loop.call_soon_threadsafe(publish_batch, b),
+        publish_now if direct else (lambda b: loop.call_soon_threadsafe(publish_batch, b)),
         time.monotonic() + DURATION_S,
     )
     loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
@@ -164,6 +173,78 @@ def _run_server(rate: int, d: str) -> tuple[np.ndarray, dict[int, int], int]:
     t.join(10)
     loop.close()
     return np.load(out), published, n
+
+
+def _run_instrumented(rate: int, d: str) -> list[list[str]]:
+    """The PoseServer path again with a stamp at each stage, per pose (bench-only: the
+    stamps cost ~1 us each, so these rows are a breakdown, not the headline figures)."""
+    from trackballd.stream import server as srv_mod
+
+    stamps: dict[int, list[int]] = {}  # seq -> [tick, publish start, publish end, write s, e]
+    orig_flush = srv_mod._Client._flush
+    now = time.monotonic_ns
+
+    def flush(self: srv_mod._Client) -> None:
+        seqs = [struct.unpack_from("<Q", f, 4)[0] for f in self.pending.values() if len(f) == 80]
+        t0 = now()
+        orig_flush(self)
+        t1 = now()
+        for sq in seqs:
+            st = stamps.get(sq)
+            if st is not None and len(st) == 3:
+                st += [t0, t1]
+
+    srv_mod._Client._flush = flush  # type: ignore[method-assign]
+    path = os.path.join(d, f"ins{rate}.sock")
+    out = os.path.join(d, f"ins{rate}.npy")
+    loop = asyncio.new_event_loop()
+    server = PoseServer(unix_path=path)
+    t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
+    t.start()
+    try:
+        asyncio.run_coroutine_threadsafe(server.start(), loop).result(10)
+        proc = _spawn_client("server", path, out)
+        asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
+        ident = RigTForm()
+
+        def publish_batch(batch: list[tuple[int, int]]) -> None:
+            for seq, tick_ns in batch:
+                a = now()
+                server.publish(Pose(seq, tick_ns, "bench", 1, ident))
+                stamps[seq] = [tick_ns, a, now()]
+
+        n = _produce(
+            rate,
+            lambda b: loop.call_soon_threadsafe(publish_batch, b),
+            time.monotonic() + DURATION_S,
+        )
+        loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
+        proc.wait(30)
+        asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
+    finally:
+        srv_mod._Client._flush = orig_flush  # type: ignore[method-assign]
+        loop.call_soon_threadsafe(loop.stop)
+        t.join(10)
+        loop.close()
+    rows = _trim(np.load(out), n, rate)
+    full = [(r, stamps[int(r[0])]) for r in rows if len(stamps.get(int(r[0]), ())) == 5]
+    if not full:
+        return []
+    a = np.array([[*st, int(r[3]), int(r[2])] for r, st in full], dtype=np.int64)
+    stages = [
+        ("device thread -> loop callback (call_soon_threadsafe, loop wakeup)", 0, 1),
+        ("publish(): encode the frame, offer it to each client", 1, 2),
+        ("publish -> write: the rest of the loop turn until the flush", 2, 3),
+        ("flush: join + transport.write (the send syscall; may include the client's wakeup)", 3, 4),
+        ("write called -> client's recv returned (send, kernel, client wakeup)", 3, 5),
+        ("client: decode the frame, hand the pose out", 5, 6),
+        ("total, tick -> pose in the client's hand", 0, 6),
+    ]
+    out_rows = []
+    for name, i, j in stages:
+        p50, p99 = _pcts(a[:, j] - a[:, i])
+        out_rows.append([f"{rate} Hz", name, f"{p50:.1f}", f"{p99:.1f}"])
+    return out_rows
 
 
 def _pcts(lat_ns: np.ndarray) -> tuple[float, float]:
@@ -191,6 +272,10 @@ def run() -> str:
             e50, e99 = _pcts(rows[:, 2] - rows[:, 1])  # tick -> receive
             h50, h99 = _pcts(pub - rows[:, 1])  # tick -> publish (thread hand-off)
             got = len(rows) / max(1, n - int(WARMUP_S * rate))
+            drows, _, dn = _run_server(rate, d, direct=True)
+            drows = _trim(drows, dn, rate)
+            d50, d99 = _pcts(drows[:, 2] - drows[:, 1])  # tick -> receive, all in-thread
+            dgot = len(drows) / max(1, dn - int(WARMUP_S * rate))
             out_rows += [
                 [
                     f"{rate} Hz",
@@ -218,6 +303,14 @@ def run() -> str:
                 ],
                 [
                     f"{rate} Hz",
+                    "PoseServer.publish_now in the producer thread -> PoseClient (no hand-off)",
+                    f"{d50:.1f}",
+                    f"{d99:.1f}",
+                    f"{d50 / b50:.2f} (p99 {d99 / b99:.2f})",
+                    f"{len(drows)} ({dgot:.0%} of published)",
+                ],
+                [
+                    f"{rate} Hz",
                     "  of which thread -> loop hand-off",
                     f"{h50:.1f}",
                     f"{h99:.1f}",
@@ -225,6 +318,7 @@ def run() -> str:
                     "",
                 ],
             ]
+        breakdown = [row for rate in RATES for row in _run_instrumented(rate, d)]
     lines.append(
         table(["rate", "path", "p50 us", "p99 us", "ratio p50 vs bare", "poses received"], out_rows)
     )
@@ -234,6 +328,14 @@ def run() -> str:
         "each delivered pose's latency is counted. Client in a separate process; "
         f"{DURATION_S:g} s per run after {WARMUP_S:g} s warm-up."
     )
+    lines += [
+        "\n### Breakdown\n",
+        "Where one pose's time goes, PoseServer path, a separate run with a "
+        "`perf_counter`-style `monotonic_ns` stamp at each stage (bench-only wrappers around "
+        "the server's flush and the publisher; the client's stamp is when its `recv` "
+        "returned). Per-stage medians do not add up to the total's median.\n",
+        table(["rate", "stage", "p50 us", "p99 us"], breakdown),
+    ]
     return "\n".join(lines)
 
 

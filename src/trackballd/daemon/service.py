@@ -175,11 +175,22 @@ class Daemon:
         self._latest: dict[int, Pose] = {}
         self._superseded: dict[int, int] = {}
         self.skipped_readings = 0
+        # The pipeline, the recorder and the drain state: taken by whichever thread
+        # processes readings (a device thread on the direct path, else the loop) and by
+        # the loop's controls, reload and housekeeping, so poses keep one total order.
+        self._lock = threading.RLock()
+        # Direct path: with only the pose stream as output, a device thread computes its
+        # batch's poses and writes them to the clients itself (PoseServer.publish_now),
+        # without waking the loop. The other outputs are loop-only, so with any of them
+        # on, every batch goes through the loop (_push -> _drain). TRACKBALLD_DIRECT_PATH=0
+        # turns it off (benchmarks compare the two; a way to bisect a problem).
+        self.direct = os.environ.get("TRACKBALLD_DIRECT_PATH", "1") != "0"
         # Ticks: the pipeline's clock while something moves on its own (spin, snap, held puck)
         self._tick_handle: asyncio.TimerHandle | None = None
         self._state_key: tuple[Any, ...] | None = None
         self._tick_seq = 0
         self.ticks = 0
+        self._tick_asked = False  # a device thread asked the loop to schedule ticks
 
     # ----- lifecycle -----------------------------------------------------------
     async def run(self) -> int:
@@ -236,7 +247,7 @@ class Daemon:
             unix_path=os.fspath(self.config.daemon.socket),
             tcp=out.stream.tcp_address,
             token=out.stream.token,
-            control_handler=self._on_control,
+            control_handler=self._on_control_locked,
         )
         await self.server.start()
         if out.opentrack.enabled:
@@ -333,6 +344,8 @@ class Daemon:
         log.info("recording to %s", path)
 
     async def _shutdown(self) -> None:
+        with self._lock:
+            self.direct = False  # a reader that outlives its join must not feed from here on
         if self._reloading is not None and not self._reloading.done():
             await self._reloading  # a reload half applied would leave outputs open
         if self._tick_handle is not None:
@@ -418,14 +431,62 @@ class Daemon:
             )
 
     def _push(self, batch: list[Reading]) -> None:
-        """From a device thread: queue a batch; wake the loop once per pending drain."""
+        """From a device thread: process the batch here (direct path) or queue it and wake
+        the loop once per pending drain."""
+        if self.direct and self._push_direct(batch):
+            return
         self._queue.append(batch)
         if not self._wake_pending and self._loop is not None:
             self._wake_pending = True
             with contextlib.suppress(RuntimeError):  # the loop closed during shutdown
                 self._loop.call_soon_threadsafe(self._drain)
 
+    def _direct_ok(self) -> bool:
+        return (
+            self.server is not None
+            and self.web is None
+            and self.osc is None
+            and self.spnav is None
+            and self.opentrack is None
+        )
+
+    def _push_direct(self, batch: list[Reading]) -> bool:
+        """The drain, in the device thread: feed, record, write each target's newest pose
+        to the clients. Not while the loop has batches queued (they go first, in order)
+        or when the batch carries a status (the loop announces those)."""
+        with self._lock:
+            if self._queue or self._wake_pending or not self._direct_ok():
+                return False
+            for r in batch:
+                if type(r) is DeviceStatus:
+                    return False
+            self._process(batch)
+            latest = self._latest
+            if latest and self.server is not None:
+                sup = self._superseded
+                try:
+                    self.server.publish_now([(p, sup.get(t, 0)) for t, p in latest.items()])
+                except Exception:  # as on the loop: logged, and the device reads on
+                    log.exception("publishing poses failed")
+            latest.clear()
+            self._superseded.clear()
+            if self.recorder is not None:
+                self._flush_recording()
+            self._publish_state()
+            if self.pipeline.animating and self._tick_handle is None and not self._tick_asked:
+                # Ticks are timed on the loop: ask it once (a release that starts a spin).
+                self._tick_asked = True
+                loop = self._loop
+                if loop is not None:
+                    with contextlib.suppress(RuntimeError):
+                        loop.call_soon_threadsafe(self._ask_tick)
+            return True
+
     def _drain(self) -> None:
+        with self._lock:
+            self._drain_locked()
+
+    def _drain_locked(self) -> None:
         self._wake_pending = False
         q = self._queue
         while q:
@@ -478,14 +539,21 @@ class Daemon:
         self._tick_handle = self._loop.call_later(period, self._on_tick)
 
     def _on_tick(self) -> None:
-        self._tick_handle = None
-        if not self.pipeline.animating:
-            return
-        self._tick_seq += 1
-        self.ticks += 1
-        # queued behind what the devices delivered, so time never runs backwards in the log
-        self._queue.append([Tick(t_ns=time.monotonic_ns(), seq=self._tick_seq)])
-        self._drain()
+        with self._lock:  # stamped and queued while no device thread feeds (direct path)
+            self._tick_handle = None
+            if not self.pipeline.animating:
+                return
+            self._tick_seq += 1
+            self.ticks += 1
+            # queued behind what the devices delivered, so time never runs backwards in the log
+            self._queue.append([Tick(t_ns=time.monotonic_ns(), seq=self._tick_seq)])
+            self._drain_locked()
+
+    def _ask_tick(self) -> None:
+        """On the loop, for a device thread whose batch set something moving."""
+        with self._lock:
+            self._tick_asked = False
+            self._schedule_tick()
 
     def _process(self, batch: list[Reading]) -> None:
         if not batch:
@@ -612,6 +680,10 @@ class Daemon:
             self.recorder = None
 
     # ----- control ---------------------------------------------------------------
+    def _on_control_locked(self, msg: P.ControlMessage) -> None:
+        with self._lock:  # a device thread may be feeding the pipeline (direct path)
+            self._on_control(msg)
+
     def _on_control(self, msg: P.ControlMessage) -> None:
         pipeline = self.pipeline
         now = time.monotonic_ns()
@@ -721,7 +793,8 @@ class Daemon:
                 # Its socket had to be let go before the new one could take the path.
                 log.error("SIGHUP: outputs.spnav: stopped (the new one could not start)")
             return
-        self._switch(new, pipeline)
+        with self._lock:  # a device thread may be feeding the old pipeline (direct path)
+            self._switch(new, pipeline)
         if opentrack_changed:
             if self.opentrack is not None:
                 self.opentrack.close()
@@ -801,9 +874,10 @@ class Daemon:
     async def _housekeeping(self) -> None:
         while True:
             await asyncio.sleep(RECORD_FLUSH_NS / 1e9)
-            if self.recorder is not None:
-                self._flush_recording()
-            self._mark_stale(time.monotonic_ns())
+            with self._lock:
+                if self.recorder is not None:
+                    self._flush_recording()
+                self._mark_stale(time.monotonic_ns())
 
     def _mark_stale(self, now: int) -> None:
         """`stale` after daemon.stale_after_ms without data, per kind: an absolute or 6-DOF
