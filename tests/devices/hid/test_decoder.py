@@ -414,3 +414,38 @@ def test_coalesce_follows_the_pairwise_rule(readings, sum_multiaxis) -> None:
     assert coalesce(readings, sum_multiaxis=sum_multiaxis) == _coalesce_model(
         readings, sum_multiaxis
     )
+
+
+# ----- hid-a4tech's two-wheel quirks, learned by the hidraw decoder ---------------------
+# A 3-button mouse with X, Y, wheel, then (for B8) a 1-bit Generic Desktop usage 0xB8.
+_A4_B8 = bytes.fromhex(
+    "05010902a1010901a100050919012903150025019503750181029501750581030501"
+    "0930093109381581257f750895038106"
+    "09b81500250175019501810275078103c0c0"
+)
+
+
+def test_a4tech_button7_wheel_is_the_horizontal_wheel() -> None:
+    rec_desc = load(DATA / "descriptors" / "a4tech_mouse_09da_9090.rdesc").descriptor
+    quirky = HidDecoder(
+        ReportDescriptor.from_bytes(rec_desc), profile=get_profile("a4tech-wcp32pu")
+    )
+    plain = HidDecoder(ReportDescriptor.from_bytes(rec_desc))
+    held = bytes([0x40, 0, 0, 0, 0, 0, 1, 0])  # button 7 + wheel +1
+    assert [(r.wheel, r.hwheel, r.buttons) for r in plain.feed(held)] == [(1, 0, 0x40)]
+    assert [(r.wheel, r.hwheel, r.buttons) for r in quirky.feed(held)] == [(0, 1, 0)]
+    free = bytes([0x01, 0, 0, 0, 0, 0, 0xFF, 0])  # left + wheel -1: unchanged
+    assert [(r.wheel, r.hwheel, r.buttons) for r in quirky.feed(free)] == [(-1, 0, 1)]
+    assert profile_for(0x09DA, 0x0006) is get_profile("a4tech-wcp32pu")
+
+
+def test_a4tech_b8_orientation_picks_the_wheel() -> None:
+    desc = ReportDescriptor.from_bytes(_A4_B8)
+    quirky = HidDecoder(desc, profile=get_profile("a4tech-x5"))
+    plain = HidDecoder(desc)
+    horiz = bytes([0, 0, 0, 2, 1])  # wheel +2, orientation bit set
+    vert = bytes([0, 0, 0, 2, 0])
+    assert [(r.wheel, r.hwheel) for r in quirky.feed(horiz)] == [(0, 2)]
+    assert [(r.wheel, r.hwheel) for r in quirky.feed(vert)] == [(2, 0)]
+    assert [(r.wheel, r.hwheel) for r in plain.feed(horiz)] == [(2, 0)]
+    assert profile_for(0x09DA, 0x001A) is get_profile("a4tech-x5")

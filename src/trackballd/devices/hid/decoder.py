@@ -74,6 +74,7 @@ BOOT_MOUSE_DESCRIPTOR = bytes.fromhex(
 
 _PRIORITY = (KIND_MULTIAXIS, KIND_ABSOLUTE, KIND_RELATIVE)
 _set = object.__setattr__
+A4_WHEEL_ORIENTATION = 0x000100B8  # hid-a4tech.c: Generic Desktop usage 0xB8
 
 
 class _Src:
@@ -346,9 +347,19 @@ class HidDecoder:
         self.padded = 0
         self.ignored = 0  # reports of no pointer application
         self._state: dict[int, _AppState] = {}
+        self._report_id = 0
         # Looked up on every report, so not recomputed from the descriptor each time.
         self._numbered = descriptor.numbered
         self._inputs = descriptor.input_reports
+        # Two-wheel mice whose second wheel the kernel's hid-a4tech undoes (profiles.py).
+        quirk = profile.wheel if profile else ""
+        self._hwheel_button = 1 << 6 if quirk == "button7" else 0
+        self._orientation: dict[int, _Src] = {}  # report id -> its usage 0x000100B8 (b8)
+        if quirk == "b8":
+            for f in descriptor.fields:
+                if f.report_kind == "input" and f.is_variable and A4_WHEEL_ORIENTATION in f.usages:
+                    k = f.usages.index(A4_WHEEL_ORIENTATION)
+                    self._orientation.setdefault(f.report_id, _Src(f, k))
         app_kinds, apps = self._classify()
         self._plans: dict[int, list[_Plan]] = {}
         for rid in descriptor.input_reports:
@@ -556,6 +567,7 @@ class HidDecoder:
         if len(payload) < report.byte_size:
             payload = report.check(payload, pad=self.pad_short)
             self.padded += 1
+        self._report_id = report.report_id
         self.reports += 1
         plans = self._plans.get(report.report_id, [])
         if not plans:
@@ -585,13 +597,17 @@ class HidDecoder:
         return 0 if v is None else v
 
     def _relative(self, p: _Plan, st: _AppState, bits: int, t_ns: int) -> RelativeMotion:
+        wheel, hwheel, buttons = self._val(p.wheel, bits), self._val(p.hwheel, bits), st.buttons
+        if self._hwheel_button:  # hid-a4tech's HACK_7: button 7 held turns the wheel
+            if buttons & self._hwheel_button:
+                hwheel, wheel = hwheel + wheel, 0
+            buttons &= ~self._hwheel_button
+        elif self._orientation and wheel:  # HACK_B8: usage 0xB8 says which wheel moved
+            src = self._orientation.get(self._report_id)
+            if src is not None and src.get(bits):
+                hwheel, wheel = hwheel + wheel, 0
         return RelativeMotion(
-            self._val(p.x, bits),
-            self._val(p.y, bits),
-            self._val(p.wheel, bits),
-            self._val(p.hwheel, bits),
-            st.buttons,
-            t_ns=t_ns,
+            self._val(p.x, bits), self._val(p.y, bits), wheel, hwheel, buttons, t_ns=t_ns
         )
 
     def _multiaxis(self, p: _Plan, st: _AppState, bits: int, t_ns: int) -> MultiAxis:

@@ -10,6 +10,13 @@ is known to be misdeclared:
   Rx,Ry,Rz in report 2) merge into one current state and coalescing keeps the
   newest value instead of summing.
 * `descriptor`: a replacement descriptor for a device whose own is unusable.
+* `wheel`: how a two-wheel mouse reports its second wheel, as the kernel's
+  per-device driver undoes it (drivers/hid/hid-a4tech.c). `"button7"`
+  (A4_2WHEEL_MOUSE_HACK_7, 09da:0006): the horizontal wheel arrives as "button 7
+  held + vertical wheel"; button 7 is no button. `"b8"` (A4_2WHEEL_MOUSE_HACK_B8,
+  09da:000a, 09da:001a): the usage Generic Desktop 0xB8 in the same report says
+  whether the wheel value is horizontal (non-zero) or vertical. hidraw gives the
+  raw reports, before that driver; evdev gives them after it, and both agree.
 
 Profiles also name devices for `hid://profile/NAME` URLs. The ids of the
 3Dconnexion devices are those of PySpaceMouse's devices.toml (MIT).
@@ -23,6 +30,7 @@ from ...errors import DeviceError
 from . import usages as U
 
 AXES_MODES = ("flags", "absolute", "relative")
+WHEEL_QUIRKS = ("", "button7", "b8")
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,8 +40,13 @@ class Profile:
     description: str = ""
     axes: str = "flags"  # "flags" (the descriptor decides) | "absolute" | "relative"
     descriptor: bytes | None = None
+    wheel: str = ""  # "" | "button7" | "b8": see the module docstring
 
     def __post_init__(self) -> None:
+        if self.wheel not in WHEEL_QUIRKS:
+            raise DeviceError(
+                f"profile {self.name!r}: wheel must be one of {WHEEL_QUIRKS}, not {self.wheel!r}"
+            )
         if self.axes not in AXES_MODES:
             raise DeviceError(
                 f"profile {self.name!r}: axes must be one of {', '.join(AXES_MODES)}, "
@@ -64,6 +77,19 @@ BUILTIN_PROFILES: tuple[Profile, ...] = (
     ),
     _spacemouse("spacemouse-enterprise", 0x256F, 0xC633, "3Dconnexion SpaceMouse Enterprise"),
     _spacemouse("universal-receiver", 0x256F, 0xC652, "3Dconnexion Universal Receiver"),
+    # The ids and quirks of the kernel's hid-a4tech (a4_devices[] in drivers/hid/hid-a4tech.c).
+    Profile(
+        "a4tech-wcp32pu",
+        ((0x09DA, 0x0006),),
+        "A4Tech WCP32PU / WOP-49Z and siblings (second wheel as button 7 + wheel)",
+        wheel="button7",
+    ),
+    Profile(
+        "a4tech-x5",
+        ((0x09DA, 0x000A), (0x09DA, 0x001A)),
+        "A4Tech X5-005D, RP-649 receivers (wheel orientation in usage 0xB8)",
+        wheel="b8",
+    ),
 )
 
 VENDOR_POINTER_PAGES: dict[int, str] = {
