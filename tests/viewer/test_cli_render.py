@@ -207,3 +207,28 @@ def test_render_samples_beyond_the_context_say_so(egl_ctx, tmp_path, capsys):
     rc = main(["render", str(poses), "--out", str(tmp_path / "o.gif"), "--samples", str(too_many)])
     assert rc == 2
     assert f"supports at most {egl_ctx.max_samples}" in capsys.readouterr().err
+
+
+@pytest.mark.gl
+def test_render_a_recording_with_the_config_it_is_used_with(egl_ctx, tmp_path, capsys):
+    """A dedicated trackball's recording has motion but no button: with the recorded
+    (default) mapping nothing is dragged and render says to pass --config; with a
+    config where the device rotates on any motion (`always_drag`), it renders."""
+    from trackballd.devices.logfile import LogWriter
+    from trackballd.devices.readings import RelativeMotion
+
+    log = tmp_path / "ball.jsonl"
+    with LogWriter(log, compact=False) as w:
+        for i in range(51):  # the ball rolled right, no button
+            w.append(RelativeMotion(3, 0, t_ns=i * 10_000_000, seq=i, device_id="ball"))
+    out = tmp_path / "ball.gif"
+    args = ["render", str(log), "--out", str(out), "--size", "64x48", "--fps", "10"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "--config FILE" in err and "gives no poses" in err
+    assert not out.exists()
+    cfg = tmp_path / "ball.toml"
+    cfg.write_text("[profiles.default]\nalways_drag = true\n")
+    assert main([*args, "--config", str(cfg)]) == 0, capsys.readouterr().err
+    with Image.open(out) as im:
+        assert im.n_frames == 6

@@ -98,7 +98,12 @@ def register(sub: argparse._SubParsersAction) -> None:
             "showing the newest pose of every target. Needs no display (EGL)."
         ),
     )
-    r.add_argument("poses", metavar="POSES", type=Path, help="pose file (.jsonl)")
+    r.add_argument(
+        "poses",
+        metavar="POSES",
+        type=Path,
+        help="pose file (.jsonl), or a recording to replay first (log, hid-recorder, ...)",
+    )
     r.add_argument("--out", required=True, type=Path, help="out.gif or a directory for PNG frames")
     r.add_argument("--size", type=parse_size, default=(640, 480), help="WxH (default 640x480)")
     r.add_argument("--fps", type=parse_fps, default=30.0, help="frames per second (default 30)")
@@ -108,6 +113,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--no-hud", action="store_true", help="no text overlay")
     r.add_argument("--no-sphere", action="store_true", help="no arcball circle")
     r.add_argument("--samples", type=int, default=0, choices=(0, 2, 4, 8), help="MSAA samples")
+    r.add_argument(
+        "--config",
+        metavar="FILE",
+        help="for a recording of readings: replay it with this configuration (its mapping "
+        "and device profiles, e.g. a dedicated trackball's) instead of the one recorded",
+    )
     r.set_defaults(func=run_render)
 
 
@@ -176,7 +187,7 @@ def _stream_source(args: argparse.Namespace) -> object:
     return StreamSource(client, name=name)
 
 
-def poses_to_render(path: str, read_poses: Any) -> list[Any]:
+def poses_to_render(path: str, read_poses: Any, config_path: str | None = None) -> list[Any]:
     """Poses from a pose file (`tail --json`, `replay --out`), or from a recording's pose
     records; a recording without poses (a hid-recorder or serialrec file, a log of
     readings only) is replayed offline through the pipeline first."""
@@ -191,21 +202,21 @@ def poses_to_render(path: str, read_poses: Any) -> list[Any]:
     )
     if os.path.isfile(path) and os.path.getsize(path) == 0:
         raise LogFormatError(f"the file is empty; {want}", path=path)
-    if first.lstrip().startswith("{"):
+    if first.lstrip().startswith("{") and config_path is None:
         try:
             return list(read_poses(path))
         except LogFormatError as e:
             if not is_trackballd_log(first) or "no pose" not in str(e):
                 raise
     try:
-        return replay_poses(path)
+        return replay_poses(path, config_path)
     except LogFormatError as e:
         if "not a recording" in str(e):
             raise LogFormatError(f"neither poses nor a recording; {want}", path=path) from None
         raise
 
 
-def replay_poses(path: str) -> list[Any]:
+def replay_poses(path: str, config_path: str | None = None) -> list[Any]:
     from ..devices.replay import open_recording
     from ..record.replayer import Replayer
     from .record_cmds import replay_config
@@ -224,11 +235,15 @@ def replay_poses(path: str) -> list[Any]:
             pass
 
     rec = open_recording(path)
-    config, _ = replay_config(rec, None)
+    config, source = replay_config(rec, config_path)
     sink = _Collect()
     Replayer(rec, config).run_offline(sink)
     if not sink.poses:
-        raise LogFormatError("replaying it gives no poses (no drags?)", path=path)
+        raise LogFormatError(
+            f"replaying it with {source} gives no poses: no drag under that mapping; pass "
+            "--config FILE with the mapping the device is used with (docs/config.md)",
+            path=path,
+        )
     return sink.poses
 
 
@@ -241,7 +256,7 @@ def run_render(args: argparse.Namespace) -> int:
     if args.fps <= 0:
         raise ConfigError("--fps must be positive for render")
     check_frames_out(args.out)
-    poses = poses_to_render(args.poses, read_poses)
+    poses = poses_to_render(str(args.poses), read_poses, config_path=args.config)
     scene = model_scene(args.model) if args.model else None
     n = render_poses(
         poses,
