@@ -232,3 +232,33 @@ def test_render_a_recording_with_the_config_it_is_used_with(egl_ctx, tmp_path, c
     assert main([*args, "--config", str(cfg)]) == 0, capsys.readouterr().err
     with Image.open(out) as im:
         assert im.n_frames == 6
+
+
+@pytest.mark.gl
+def test_render_draws_the_recorded_scene(egl_ctx, tmp_path, capsys):
+    """A log records the daemon's scene in its header: render draws from that eye
+    (z = 9 here), not the viewer's default (z = 4), so the cube is smaller."""
+    cfg_far = tmp_path / "far.toml"
+    cfg_far.write_text("[scene.eye]\ntranslation = [0.0, 0.0, 9.0]\n")
+    log = tmp_path / "far.jsonl"
+    rc = main(
+        ["record", "sim://drag?rate=200", "-o", str(log), "--duration", "0.5",
+         "--config", str(cfg_far)]
+    )  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+
+    n = iter(range(10))
+
+    def first_frame(*extra: str) -> bytes:
+        out = tmp_path / f"f{next(n)}.gif"
+        args = ["render", str(log), "--out", str(out), "--size", "64x48", "--fps", "5"]
+        assert main([*args, *extra]) == 0, capsys.readouterr().err
+        with Image.open(out) as im:
+            return im.convert("RGB").tobytes()
+
+    recorded = first_frame()
+    near = tmp_path / "near.toml"
+    near.write_text("[scene.eye]\ntranslation = [0.0, 0.0, 4.0]\n")
+    # replaying with the same configuration draws the same frame; a nearer eye does not
+    assert recorded == first_frame("--config", str(cfg_far))
+    assert recorded != first_frame("--config", str(near))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import logging
 import math
 import os
@@ -216,6 +217,21 @@ def poses_to_render(path: str, read_poses: Any, config_path: str | None = None) 
         raise
 
 
+def render_homes(path: str, config_path: str | None) -> Any:
+    """The scene's pipeline config for `render`: --config's, else a recording's header
+    (a trackballd log carries the daemon's), else None (a pose file has no scene)."""
+    from ..devices.replay import open_recording
+    from .record_cmds import replay_config
+
+    try:
+        rec = open_recording(path)
+    except (LogFormatError, OSError):
+        return None  # pose JSON lines: no header
+    if config_path is None and rec.meta.get("pipeline_config") is None:
+        return None
+    return replay_config(rec, config_path)[0]
+
+
 def replay_poses(path: str, config_path: str | None = None) -> list[Any]:
     from ..devices.replay import open_recording
     from ..record.replayer import Replayer
@@ -251,13 +267,16 @@ def run_render(args: argparse.Namespace) -> int:
     from ..viewer.headless import check_frames_out
     from ..viewer.playback import read_poses
     from ..viewer.render import render_poses
-    from ..viewer.scene import model_scene
+    from ..viewer.scene import default_scene, model_scene
 
     if args.fps <= 0:
         raise ConfigError("--fps must be positive for render")
     check_frames_out(args.out)
     poses = poses_to_render(str(args.poses), read_poses, config_path=args.config)
-    scene = model_scene(args.model) if args.model else None
+    scene = model_scene(args.model) if args.model else default_scene()
+    home = render_homes(str(args.poses), args.config)
+    if home is not None:  # the eye and objects the recording's daemon had, moved or not
+        scene = dataclasses.replace(scene, eye=home.eye, objects=home.objects)
     n = render_poses(
         poses,
         args.out,
