@@ -85,3 +85,29 @@ def test_spnav_output_starts_and_stops_on_reload(daemon_factory, tmp_path) -> No
     d.wait_log("SIGHUP: outputs.spnav: stopped")
     assert not sock.exists()
     _poses_arrive(d)
+
+
+def test_a_reload_that_changes_the_scene_sends_it_again(daemon_factory) -> None:
+    """Clients hear the new scene (every target's pose, SCENE) after a reload that
+    changes it, not only on connect: a viewer then draws two objects, not its old one."""
+    d = daemon_factory(SIM)
+    d.wait_log("sim: opened")
+    with PoseClient(d.socket) as c:
+        c.connect(timeout=5)
+        for _ in range(100):
+            c.recv(timeout=0.05)
+            if c.scene:
+                break
+        assert sorted(c.scene) == [0, 1]
+        d.config.write_text(
+            SIM + "[[scene.objects]]\ntranslation = [-1.0, 0.0, 0.0]\n"
+            "[[scene.objects]]\ntranslation = [1.0, 0.0, 0.0]\n"
+        )
+        d.signal(signal.SIGHUP)
+        d.wait_log("SIGHUP: reloaded")
+        for _ in range(200):
+            c.recv(timeout=0.05)
+            if sorted(c.scene) == [0, 1, 2]:
+                break
+        assert sorted(c.scene) == [0, 1, 2], c.scene
+        assert c.scene[2].t == (1.0, 0.0, 0.0)

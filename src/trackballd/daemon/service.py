@@ -863,6 +863,8 @@ class Daemon:
         self._web_state()
         self._osc_follow_target()
         self._publish_state()  # the new pipeline's target, mode and object count
+        if self.server is not None:
+            self.server.publish_scene()  # every target, the new homes where not carried
         log.info(
             "SIGHUP: reloaded (%d added, %d removed, %d changed, %d unchanged)",
             len(diff.added),

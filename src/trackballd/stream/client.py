@@ -354,6 +354,11 @@ class PoseClient:
         elif isinstance(ev, P.State):
             self._state = ev
         elif isinstance(ev, P.ScenePoses):
+            if ev.first == 0:
+                # A new scene (on connect, or after the daemon reloaded): it supersedes
+                # every pose before it, and targets it no longer has are gone.
+                self._scene.clear()
+                self._latest.clear()
             for i, rbt in enumerate(ev.poses, start=ev.first):
                 self._scene[i] = rbt
 

@@ -603,6 +603,19 @@ class PoseServer:
             for c in self._open:
                 c.send_reliable(frame)
 
+    def publish_scene(self) -> None:
+        """Every target's pose again (SCENE frames) to every client: after a reload that
+        changed the scene, so viewers draw the new one instead of their old poses."""
+        if self.scene_provider is None:
+            return
+        frames = P.encode_scene(self.scene_provider())
+        with self._lock:
+            if self._closed:
+                return
+            for c in self._open:
+                for frame in frames:
+                    c.send_reliable(frame)
+
     def _add_device(self, device_id: str) -> int:
         idx = len(self._device_frames)
         if idx > 0xFFFF:
