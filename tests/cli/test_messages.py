@@ -128,7 +128,7 @@ def test_the_two_kinds_of_profile_point_to_each_other(cli, tmp_path) -> None:
     cfg.write_text('[[devices]]\nurl = "sim://demo"\nprofile = "spacenavigator"\n')
     r = cli("run", "--config", str(cfg))
     assert r.returncode == 2
-    assert "it goes in the URL, hid://VID:PID?profile=spacenavigator" in _err(r)
-    r = cli("run", "--device", "hid://046d:c626?profile=trackball")
+    assert "it goes in the URL, hid://VID:PID?quirks=spacenavigator" in _err(r)
+    r = cli("run", "--device", "hid://046d:c626?quirks=trackball")
     assert r.returncode == 2
     assert 'named in the [[devices]] entry, profile = "trackball"' in _err(r)

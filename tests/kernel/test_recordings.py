@@ -44,9 +44,9 @@ def _untimed(obj: dict) -> dict:
 
 
 def open_node(node: str) -> B.HidDevice:
-    # profile=none: values as the device declares them, as `decode` prints them;
+    # quirks=none: values as the device declares them, as `decode` prints them;
     # partial=1: the standard reports of a device with vendor ones too, as `decode` does.
-    url = f"hid://{node}?profile=none&partial=1"
+    url = f"hid://{node}?quirks=none&partial=1"
     dev = B.device_from_url(parse_device_url(url), "rec")
     dev.open()
     return dev

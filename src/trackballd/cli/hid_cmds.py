@@ -82,10 +82,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(default: short reports are zero-padded as the kernel does; undeclared ones ignored)",
     )
     d.add_argument(
-        "--profile",
+        "--quirks",
+        "--profile",  # the old name, still read
+        dest="profile",
         metavar="NAME",
-        help="apply a device profile ('auto' picks one by VID:PID; default: none, so values "
-        "are as the device declares them)",
+        help="apply a device's decoding quirks ('auto' picks them by VID:PID; default: none, "
+        "so values are as the device declares them)",
     )
     d.add_argument(
         "--boot",

@@ -600,8 +600,8 @@ def _hid_profile_hint(name: str) -> str:
 
     if any(p.name == name.lower() for p in BUILTIN_PROFILES):
         return (
-            f". {name!r} is a HID decoding profile (what the descriptor gets wrong), not a "
-            f"[profiles] table: it goes in the URL, hid://VID:PID?profile={name.lower()}"
+            f". {name!r} is a HID quirks entry (what the descriptor gets wrong), not a "
+            f"[profiles] table: it goes in the URL, hid://VID:PID?quirks={name.lower()}"
         )
     return ""
 

@@ -107,7 +107,8 @@ def test_open_by_path_serial_index_and_profile():
     assert opened("hid://256f:c635:BBB") == "/dev/hidraw8"
     assert opened("hid://256f:c635") == "/dev/hidraw7"
     assert opened("hid://256f:c635?index=1") == "/dev/hidraw8"
-    assert opened("hid://profile/spacemouse-compact?index=1") == "/dev/hidraw8"
+    assert opened("hid://quirks/spacemouse-compact?index=1") == "/dev/hidraw8"
+    assert opened("hid://profile/spacemouse-compact?index=1") == "/dev/hidraw8"  # old name
     assert opened("hid://path/dev/hidraw3") == "/dev/hidraw3"
     assert opened("hid:///dev/hidraw3") == "/dev/hidraw3"
     with pytest.raises(DeviceError, match="only 2"):
@@ -139,7 +140,8 @@ def test_open_url_goes_through_the_url_registry(monkeypatch):
         ("hid://xyz:3101", "bad vendor id"),
         ("hid://1130", "want hid://VID:PID"),
         ("hid://1130:3101?index=a", "index="),
-        ("hid://profile/nothing", "unknown HID device profile"),
+        ("hid://quirks/nothing", "unknown HID quirks"),
+        ("hid://profile/nothing", "unknown HID quirks"),
         ("hid://1130:3101?partial=maybe", "partial="),
         ("hid://1130:3101/extra", "unexpected path"),
     ],
@@ -314,3 +316,16 @@ def test_reader_thread_stops_promptly():
     src.stop()
     t.join(5)
     assert not t.is_alive()
+
+
+def test_quirks_is_the_url_word_and_profile_still_reads(caplog):
+    """One "profile" namespace: the configuration's [profiles] tables. A device's decoding
+    fixes are its quirks in URLs; the old ?profile= spelling still works, with a warning."""
+    B._warned_renames.clear()
+    api = FakeApi([spacemouse("/dev/hidraw7")])
+    for url in ("hid://256f:c635?quirks=none", "hid://256f:c635?profile=none"):
+        d = B.device_from_url(parse_device_url(url), url, api=api)
+        assert d._profile_opt == "none"
+    assert "?profile= is now ?quirks=" in caplog.text
+    with pytest.raises(DeviceError, match="unknown HID quirks 'trackball'"):
+        B.device_from_url(parse_device_url("hid://256f:c635?quirks=trackball"), "x", api=api)

@@ -210,7 +210,7 @@ def test_the_rule_file_is_the_generated_one_and_grants_only_pointers():
     from trackballd.devices.hid.profiles import BUILTIN_PROFILES
 
     body = [ln for ln in rules.splitlines() if ln.startswith('SUBSYSTEM=="hidraw", DEVPATH')]
-    for vid, pid in {i for p in BUILTIN_PROFILES for i in p.ids}:
+    for vid, pid in {i for p in BUILTIN_PROFILES if p.axes != "flags" for i in p.ids}:  # 3D mice
         assert any(
             _matches(ln, f"/x/1-1:1.0/0003:{vid:04X}:{pid:04X}.0001/hidraw/hidraw0") for ln in body
         )

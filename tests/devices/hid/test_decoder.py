@@ -194,7 +194,7 @@ def test_builtin_profiles_cover_every_pyspacemouse_device():
         assert p is not None and p.axes == "absolute"
     assert get_profile("SpaceNavigator").ids == ((0x046D, 0xC626),)
     assert len({p.name for p in BUILTIN_PROFILES}) == len(BUILTIN_PROFILES)
-    with pytest.raises(DeviceError, match="known profiles"):
+    with pytest.raises(DeviceError, match="unknown HID quirks"):
         get_profile("nope")
 
 

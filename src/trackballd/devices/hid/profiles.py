@@ -18,7 +18,9 @@ is known to be misdeclared:
   whether the wheel value is horizontal (non-zero) or vertical. hidraw gives the
   raw reports, before that driver; evdev gives them after it, and both agree.
 
-Profiles also name devices for `hid://profile/NAME` URLs. The ids of the
+Users meet these as "quirks" (`hid://...?quirks=NAME`, `hid://quirks/NAME`):
+"profile" is the configuration's word for a [profiles] table (how motion maps onto
+the scene). Quirks entries also name devices for `hid://quirks/NAME` URLs. The ids of the
 3Dconnexion devices are those of PySpaceMouse's devices.toml (MIT).
 """
 
@@ -112,9 +114,8 @@ def get_profile(name: str) -> Profile:
             return p
     known = ", ".join(p.name for p in BUILTIN_PROFILES)
     raise DeviceError(
-        f"unknown HID device profile {name!r}; known profiles: {known} (a [profiles] table "
-        f'of the configuration is named in the [[devices]] entry, profile = "{name}", not '
-        "in the URL)"
+        f"unknown HID quirks {name!r}; known: {known} (a [profiles] table of the "
+        f'configuration is named in the [[devices]] entry, profile = "{name}", not in the URL)'
     )
 
 
