@@ -36,7 +36,7 @@ test: system $(STAMP)
 test-kernel: system $(STAMP)
 	@$(PY) -m compileall -q src tests >/dev/null
 	@python3 scripts/kernel_vm.py --timeout 420 -- $(PY) -m pytest -q -p no:cacheprovider \
-		--color=no tests/kernel; rc=$$?; \
+		--color=no --durations=12 tests/kernel; rc=$$?; \
 	if [ $$rc = 77 ]; then echo "test-kernel: SKIPPED (see the reason above)"; exit 0; fi; exit $$rc
 
 lint: $(STAMP)

@@ -27,9 +27,12 @@ def _angle(q1, q2) -> float:
 
 
 def _newest(client: PoseClient):
-    """The newest pose of the target being moved (the default config has one)."""
+    """The newest pose of the target being moved (the default config has one), as a
+    RigTForm: the last streamed, else the scene's (a reload re-sends the scene)."""
     poses = client.latest()
-    return max(poses.values(), key=lambda p: p.seq) if poses else None
+    if poses:
+        return max(poses.values(), key=lambda p: p.seq).rbt
+    return client.scene.get(1)
 
 
 def _quiet(client: PoseClient, seconds: float) -> None:
@@ -67,7 +70,7 @@ def test_daemon_streams_survives_unplug_and_keeps_the_pose(make_uhid, tmp_path) 
             _wait(client, lambda: client.received > 0, 60, "pose")
             before = _wait(
                 client,
-                lambda: (p := _newest(client)) and _angle(p.rbt.r, (1, 0, 0, 0)) > 0.1 and p,
+                lambda: (p := _newest(client)) and _angle(p.r, (1, 0, 0, 0)) > 0.1 and p,
                 60,
                 "rotated pose",
             )
@@ -93,12 +96,12 @@ def test_daemon_streams_survives_unplug_and_keeps_the_pose(make_uhid, tmp_path) 
             _wait(client, lambda: uh2.opened > 0, 30, "open of the new hidraw node")
             print(f"replug: connected {took:.2f} s after the kernel created the device (TCG)")
             # The pose is where the unplug left it, and a new drag carries on from there.
-            assert _angle(kept.rbt.r, before.rbt.r) < 1e-9
+            assert _angle(kept.r, before.r) < 1e-9
             n = client.received
             uh2.send(bytes([0x01, 0, 0, 0]))
             uh2.send(bytes([0x01, 2, 0, 0]))
             after = _wait(client, lambda: client.received > n and _newest(client), 30, "pose")
-            assert 0 < _angle(after.rbt.r, kept.rbt.r) < 0.05
+            assert 0 < _angle(after.r, kept.r) < 0.05
         assert took < 2.0, f"{took:.2f} s to reconnect"  # 0.5 s backoff cap, TCG slowness
     finally:
         d.proc.terminate()
