@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterator
 from typing import Protocol, runtime_checkable
 
 from ..errors import DeviceError, DeviceLost, UnsupportedDevice
+from .hotplug import HotplugWatcher, open_watcher
 from .readings import DeviceInfo, DeviceStatus, Reading, Status
 
 log = logging.getLogger(__name__)
@@ -84,6 +85,10 @@ class Backoff:
         self._next = self.initial_s
 
 
+HOTPLUG_POLL_S = 2.0
+"""With a hotplug watcher, the slow poll that still looks for the device in case an
+event was missed (a device whose node appears in a subsystem nobody named, say)."""
+
 STABLE_S = 5.0
 """A device counts as back (the backoff starts again from its first delay) only after it
 has stayed open this long: one that opens and then fails at once keeps backing off."""
@@ -99,8 +104,13 @@ class ReconnectingSource:
     Logging says what changed: the first failure to open (and each different
     reason) at INFO, once more when the retries reach their steady pace, repeats
     at DEBUG, and on success how many attempts it took.
-    Polling with backoff is the hotplug mechanism for now; udev/netlink events
-    (as spacenavd uses) would replace the polling and are a later step.
+    Hotplug: a device that names the kernel subsystems its nodes live in
+    (`hotplug_subsystems`, e.g. ("hidraw",)) is waited for on a `HotplugWatcher`
+    (devices/hotplug.py: udev or kernel uevents): an `add` there reopens at once
+    (but never sooner after the previous attempt than the backoff delay, so a burst
+    of events cannot spin), with a slow poll every `hotplug_poll_s` as a safety net.
+    Without a watcher (none can be opened, the device names no subsystems, a test's
+    clock, `hotplug=None`) it polls with the backoff as before.
 
     A `BufferedDevice` (hidraw) is drained often enough that its OS queue never
     fills: the coalescing window is cut to the time the device takes to send half
@@ -116,6 +126,8 @@ class ReconnectingSource:
         clock: Clock | None = None,
         read_timeout_s: float = 0.1,
         coalesce_s: float = 0.0,
+        hotplug: Callable[[tuple[str, ...]], HotplugWatcher | None] | str | None = "auto",
+        hotplug_poll_s: float = HOTPLUG_POLL_S,
     ) -> None:
         self.factory = factory
         self.device_id = device_id
@@ -137,9 +149,55 @@ class ReconnectingSource:
         self._mark: tuple[int, int] | None = None
         self._ns_per_report = 0.0
         self._buffered: tuple[Device, bool] | None = None  # (device, is a BufferedDevice)
+        # "auto": the system's watcher, on the real clock only (a test's virtual clock
+        # cannot be woken by the kernel).
+        if hotplug == "auto":
+            hotplug = open_watcher if isinstance(self.clock, SystemClock) else None
+        assert not isinstance(hotplug, str), hotplug
+        self._open_watcher = hotplug
+        self.hotplug_poll_s = hotplug_poll_s
+        self.watcher: HotplugWatcher | None = None
+        self.hotplug_wakeups = 0  # reopen attempts an event started
 
     def stop(self) -> None:
         self._stop.set()
+        w = self.watcher
+        if w is not None:
+            w.wake()
+
+    def _watch(self, dev: Device) -> None:
+        """Open the watcher for `dev`'s subsystems (before the attempt to open `dev`,
+        so an add after that attempt's enumeration is queued, not missed)."""
+        if self.watcher is not None or self._open_watcher is None:
+            return
+        subs = tuple(getattr(dev, "hotplug_subsystems", ()))
+        if subs:
+            try:
+                self.watcher = self._open_watcher(subs)
+            except Exception as e:  # a watcher is an optimisation: poll instead
+                log.debug("%s: no hotplug watcher (%s)", self.device_id, e)
+
+    def _unwatch(self) -> None:
+        w, self.watcher = self.watcher, None
+        if w is not None:
+            w.close()
+
+    def _wait_hotplug(self, w: HotplugWatcher, delay: float, last_try_ns: int) -> str | None:
+        """Until an add event (then no sooner than `delay` after the last attempt), the
+        safety-net poll, or stop(): the event's description, "" for the poll, None for stop.
+        """
+        if self._stop.is_set():  # stop() came before the watcher existed to be woken
+            return None
+        ev = w.wait(max(delay, self.hotplug_poll_s))
+        if self._stop.is_set():
+            return None
+        if ev is None:
+            return ""
+        due_ns = last_try_ns + round(delay * 1e9)
+        now = self.clock.monotonic_ns()
+        if now < due_ns and self._wait((due_ns - now) / 1e9):
+            return None
+        return ev.describe()
 
     @property
     def stopped(self) -> bool:
@@ -235,14 +293,24 @@ class ReconnectingSource:
 
     def readings(self) -> Iterator[list[Reading]]:
         """Batches of readings; status changes arrive as `DeviceStatus` in the batches."""
+        try:
+            yield from self._loop()
+        finally:
+            self._unwatch()
+
+    def _loop(self) -> Iterator[list[Reading]]:
         ever_connected = False
         waiting_said = False
         failures = 0  # open attempts since the device was last open
         last_reason = ""
         prev_delay = 0.0
+        hotplug_said = False
+        woken_by = ""  # the hotplug event that started this attempt, if one did
         while not self._stop.is_set():
+            tried_ns = self.clock.monotonic_ns()
             try:
                 dev = self.factory()
+                self._watch(dev)
                 dev.open()
             except UnsupportedDevice as e:
                 # Retrying cannot help: the device is there but we cannot decode it.
@@ -253,6 +321,31 @@ class ReconnectingSource:
                 failures += 1
                 delay = self.backoff.next_delay()
                 reason = str(e)
+                w = self.watcher
+                if w is not None:
+                    if not ever_connected and not waiting_said:
+                        waiting_said = True
+                        log.warning("%s: cannot open (%s); waiting for it", self.device_id, reason)
+                    elif reason != last_reason:
+                        log.info("%s: cannot open (%s)", self.device_id, reason)
+                    else:
+                        log.debug("%s: still cannot open (%s)", self.device_id, woken_by or "poll")
+                    last_reason = reason
+                    if not hotplug_said:
+                        hotplug_said = True
+                        log.info(
+                            "%s: waiting for the device (hotplug: %s; a look every %.0f s too)",
+                            self.device_id,
+                            w.name,
+                            self.hotplug_poll_s,
+                        )
+                    woke = self._wait_hotplug(w, delay, tried_ns)
+                    if woke is None:
+                        return
+                    woken_by = woke
+                    if woke:
+                        self.hotplug_wakeups += 1
+                    continue
                 if not ever_connected and not waiting_said:
                     # Once at WARNING, so that even -q says the device is awaited, not
                     # silently absent (a wrong VID:PID, an unplugged cable).
@@ -283,6 +376,10 @@ class ReconnectingSource:
             self._mark, self._ns_per_report = None, 0.0
             opened_ns = self.clock.monotonic_ns()
             tries = f" after {failures + 1} attempts" if failures else ""
+            if woken_by:
+                tries += f", on hotplug event {woken_by}"
+            woken_by = ""
+            self._unwatch()  # while the device is open, events would only pile up
             if ever_connected:
                 self.reconnects += 1
                 log.info("%s: reconnected (%s)%s", self.device_id, dev.info.name, tries)

@@ -184,6 +184,9 @@ def caps_from_device(dev: InputDeviceLike) -> Capabilities:
 class EvdevDevice:
     """An evdev node as a `Device` (see the module docstring). One thread."""
 
+    # Where its nodes appear: a reconnect waits for an add here (devices/hotplug.py).
+    hotplug_subsystems = ("input",)
+
     def __init__(
         self,
         selector: EvdevSelector,

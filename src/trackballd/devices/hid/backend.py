@@ -731,6 +731,9 @@ def inspect_devices(
 class HidDevice:
     """One HID pointing device read through hidapi (see the module docstring)."""
 
+    # Where its nodes appear: a reconnect waits for an add here (devices/hotplug.py).
+    hotplug_subsystems = ("hidraw",)
+
     def __init__(
         self,
         selector: Selector,
