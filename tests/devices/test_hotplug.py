@@ -62,7 +62,7 @@ def test_parses_every_captured_message() -> None:
 def test_watcher_wakes_only_on_node_adds_in_its_subsystems() -> None:
     w = HotplugWatcher(_Pair(), ("input",))
     evs = [e for m in MESSAGES if (e := parse_uevent(m)) is not None]
-    assert [e.devname for e in evs if w.matches(e)] == ["input/mouse0", "input/event1"]
+    assert [e.devname for e in evs if w.matches(e)] == ["input/event1"]  # not mouse0
     assert w.matches(DROPPED)
     w.close()
 
@@ -104,8 +104,8 @@ def test_a_message_from_a_process_is_not_believed() -> None:
             forged = parse_uevent(_by_node("hidraw0"))
             assert forged is not None
             for _ in range(100):  # until it has come (real events may come first)
-                ev = w.wait(0.1)
-                assert ev is None or ev.devpath != forged.devpath, "a forged uevent woke it"
+                for ev in w.wait(0.1):
+                    assert ev.devpath != forged.devpath, "a forged uevent woke it"
                 if src.skipped:
                     break
             assert src.skipped == 1
@@ -243,8 +243,9 @@ def test_a_burst_of_events_does_not_spin() -> None:
         rig.present.set()
         rig.pair.tx.send(_by_node("hidraw0"))
         assert rig.status() is Status.CONNECTED
-        # 101 events, attempts no closer than the backoff (50 ms doubling): a few.
-        assert 3 <= rig.attempts <= 10, rig.attempts
+        # 101 events; attempts no closer than the backoff (50 ms doubling) while the
+        # events come and for HOTPLUG_SETTLE_S (2 s) after: about ten, not a hundred.
+        assert 3 <= rig.attempts <= 16, rig.attempts
     finally:
         rig.finish()
 
@@ -254,3 +255,36 @@ def test_stop_ends_a_hotplug_wait() -> None:
     assert rig.first_try.wait(30)
     rig.finish()
     assert rig.out.get(timeout=30) is None
+
+
+@pytest.mark.parametrize(("env", "watched"), [("0", False), ("", True)])
+def test_poll_setting_zero_turns_the_watcher_off(
+    monkeypatch: pytest.MonkeyPatch, env: str, watched: bool
+) -> None:
+    """TRACKBALLD_HOTPLUG_POLL_S=0: the source polls with the backoff, as before."""
+    try:
+        KernelUevents().close()
+    except OSError as e:
+        pytest.skip(f"no uevent netlink socket here: {e}")
+    monkeypatch.setenv("TRACKBALLD_HOTPLUG_POLL_S", env)
+    tried = threading.Event()
+    present = threading.Event()
+
+    class Dev(_Dev):
+        def open(self) -> None:  # after the source chose whether to watch
+            tried.set()
+            super().open()
+
+    def factory() -> _Dev:
+        return Dev(present)
+
+    src = ReconnectingSource(factory, "hid://test")
+    it = src.readings()
+    t = threading.Thread(target=lambda: next(it, None), daemon=True)
+    t.start()
+    assert tried.wait(30)
+    assert (src.watcher is not None) is watched
+    assert src.hotplug_poll_s == (2.0 if watched else 0.0)
+    src.stop()
+    t.join(30)
+    assert not t.is_alive()

@@ -3,7 +3,8 @@
 `trackballd run --device hid://046d:c05a` reads a virtual Logitech M90 through the
 kernel's hidraw node. Destroying the device mid-drag (UHID_DESTROY, what the kernel
 does on an unplug) must give `lost`; creating it again, `connected` within about a
-second (the reconnect backoff is capped at 0.5 s), with the pose kept.
+second (the kernel's add uevent wakes the reopen, tests/kernel/test_hotplug.py), with
+the pose kept.
 """
 
 from __future__ import annotations

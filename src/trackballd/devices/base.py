@@ -11,6 +11,7 @@ pipeline's pose is never touched by an unplug.
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -87,7 +88,25 @@ class Backoff:
 
 HOTPLUG_POLL_S = 2.0
 """With a hotplug watcher, the slow poll that still looks for the device in case an
-event was missed (a device whose node appears in a subsystem nobody named, say)."""
+event was missed (a device whose node appears in a subsystem nobody named, say).
+`TRACKBALLD_HOTPLUG_POLL_S` in the environment overrides it; 0 turns the watcher off
+(polling with the backoff, as without one)."""
+
+
+def _hotplug_poll_s() -> float:
+    raw = os.environ.get("TRACKBALLD_HOTPLUG_POLL_S", "")
+    try:
+        v = float(raw) if raw else HOTPLUG_POLL_S
+    except ValueError:
+        log.warning("TRACKBALLD_HOTPLUG_POLL_S=%r is not a number; using %s", raw, HOTPLUG_POLL_S)
+        return HOTPLUG_POLL_S
+    return v if v >= 0 else HOTPLUG_POLL_S
+
+
+HOTPLUG_SETTLE_S = 2.0
+"""After an add event, reopen attempts follow the backoff (50 ms doubling) for this long
+before the source goes back to waiting: a node can be announced while its driver is
+still probing (seen in the kernel tier), or before udevd has granted access."""
 
 STABLE_S = 5.0
 """A device counts as back (the backoff starts again from its first delay) only after it
@@ -127,7 +146,7 @@ class ReconnectingSource:
         read_timeout_s: float = 0.1,
         coalesce_s: float = 0.0,
         hotplug: Callable[[tuple[str, ...]], HotplugWatcher | None] | str | None = "auto",
-        hotplug_poll_s: float = HOTPLUG_POLL_S,
+        hotplug_poll_s: float | None = None,
     ) -> None:
         self.factory = factory
         self.device_id = device_id
@@ -151,11 +170,14 @@ class ReconnectingSource:
         self._buffered: tuple[Device, bool] | None = None  # (device, is a BufferedDevice)
         # "auto": the system's watcher, on the real clock only (a test's virtual clock
         # cannot be woken by the kernel).
+        poll_s = _hotplug_poll_s() if hotplug_poll_s is None else hotplug_poll_s
         if hotplug == "auto":
-            hotplug = open_watcher if isinstance(self.clock, SystemClock) else None
+            real = isinstance(self.clock, SystemClock)
+            hotplug = open_watcher if real and poll_s > 0 else None
         assert not isinstance(hotplug, str), hotplug
         self._open_watcher = hotplug
-        self.hotplug_poll_s = hotplug_poll_s
+        self.hotplug_poll_s = poll_s
+        self._subsystems: tuple[str, ...] = ()  # of the device, once one was built
         self.watcher: HotplugWatcher | None = None
         self.hotplug_wakeups = 0  # reopen attempts an event started
 
@@ -165,12 +187,14 @@ class ReconnectingSource:
         if w is not None:
             w.wake()
 
-    def _watch(self, dev: Device) -> None:
-        """Open the watcher for `dev`'s subsystems (before the attempt to open `dev`,
-        so an add after that attempt's enumeration is queued, not missed)."""
+    def _watch(self, dev: Device | None = None) -> None:
+        """Open the watcher for the device's subsystems before the next attempt (on a
+        loss: before the retry's enumeration), so an add after it is queued, not missed."""
+        if dev is not None and not self._subsystems:
+            self._subsystems = tuple(getattr(dev, "hotplug_subsystems", ()))
         if self.watcher is not None or self._open_watcher is None:
             return
-        subs = tuple(getattr(dev, "hotplug_subsystems", ()))
+        subs = self._subsystems
         if subs:
             try:
                 self.watcher = self._open_watcher(subs)
@@ -182,17 +206,21 @@ class ReconnectingSource:
         if w is not None:
             w.close()
 
-    def _wait_hotplug(self, w: HotplugWatcher, delay: float, last_try_ns: int) -> str | None:
+    def _wait_hotplug(
+        self, w: HotplugWatcher, delay: float, last_try_ns: int, *, settling: bool
+    ) -> str | None:
         """Until an add event (then no sooner than `delay` after the last attempt), the
-        safety-net poll, or stop(): the event's description, "" for the poll, None for stop.
+        safety-net poll (`delay` while `settling` after an event), or stop(): the event's
+        description, "" for the poll, None for stop.
         """
         if self._stop.is_set():  # stop() came before the watcher existed to be woken
             return None
-        ev = w.wait(max(delay, self.hotplug_poll_s))
+        evs = w.wait(delay if settling else max(delay, self.hotplug_poll_s))
         if self._stop.is_set():
             return None
-        if ev is None:
+        if not evs:
             return ""
+        ev = evs[0]
         due_ns = last_try_ns + round(delay * 1e9)
         now = self.clock.monotonic_ns()
         if now < due_ns and self._wait((due_ns - now) / 1e9):
@@ -305,7 +333,8 @@ class ReconnectingSource:
         last_reason = ""
         prev_delay = 0.0
         hotplug_said = False
-        woken_by = ""  # the hotplug event that started this attempt, if one did
+        woken_by = ""  # the hotplug event that started these attempts, if one did
+        event_ns = settle_until_ns = -(1 << 62)
         while not self._stop.is_set():
             tried_ns = self.clock.monotonic_ns()
             try:
@@ -329,7 +358,12 @@ class ReconnectingSource:
                     elif reason != last_reason:
                         log.info("%s: cannot open (%s)", self.device_id, reason)
                     else:
-                        log.debug("%s: still cannot open (%s)", self.device_id, woken_by or "poll")
+                        log.debug(
+                            "%s: still cannot open (%s) after %s",
+                            self.device_id,
+                            reason,
+                            woken_by or "the poll",
+                        )
                     last_reason = reason
                     if not hotplug_said:
                         hotplug_said = True
@@ -339,12 +373,19 @@ class ReconnectingSource:
                             w.name,
                             self.hotplug_poll_s,
                         )
-                    woke = self._wait_hotplug(w, delay, tried_ns)
+                    settling = self.clock.monotonic_ns() < settle_until_ns
+                    woke = self._wait_hotplug(w, delay, tried_ns, settling=settling)
                     if woke is None:
                         return
-                    woken_by = woke
                     if woke:
+                        now = self.clock.monotonic_ns()
+                        if now - event_ns > round(HOTPLUG_SETTLE_S * 1e9):
+                            self.backoff.reset()  # the first event after a quiet spell
+                        event_ns, settle_until_ns = now, now + round(HOTPLUG_SETTLE_S * 1e9)
+                        woken_by = woke
                         self.hotplug_wakeups += 1
+                    elif not settling:
+                        woken_by = ""  # the safety-net poll
                     continue
                 if not ever_connected and not waiting_said:
                     # Once at WARNING, so that even -q says the device is awaited, not
@@ -379,6 +420,7 @@ class ReconnectingSource:
             if woken_by:
                 tries += f", on hotplug event {woken_by}"
             woken_by = ""
+            settle_until_ns = -(1 << 62)  # a new outage waits for a new event
             self._unwatch()  # while the device is open, events would only pile up
             if ever_connected:
                 self.reconnects += 1
@@ -398,6 +440,7 @@ class ReconnectingSource:
                         lost, self._pending_lost = self._pending_lost, None
                         raise lost
             except DeviceLost as e:
+                self._watch()
                 log.warning("%s: lost (%s)", self.device_id, e)
                 yield [self._status(Status.LOST, str(e))]
                 up_s = (self.clock.monotonic_ns() - opened_ns) / 1e9

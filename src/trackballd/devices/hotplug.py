@@ -56,6 +56,10 @@ class Uevent:
         return f"{self.action} {self.devname or self.devpath} ({self.subsystem})"
 
 
+NODE_PREFIX = {"input": "input/event"}
+"""The nodes worth waking for, where a subsystem has several kinds: evdev reads
+/dev/input/eventN, not the mouseN / jsN nodes the same device also gets (first)."""
+
 DROPPED = Uevent("dropped", "", "", "")
 """Stands for events the socket lost (ENOBUFS): one of them may have been ours."""
 
@@ -199,30 +203,32 @@ class HotplugWatcher:
         return self.source.name
 
     def matches(self, ev: Uevent) -> bool:
-        # A node only: "input" also announces the inputN parent, which has none yet.
-        return ev is DROPPED or (
-            ev.action == "add" and ev.subsystem in self.subsystems and bool(ev.devname)
-        )
+        # A node only: "input" also announces the inputN parent, which has none.
+        if ev is DROPPED:
+            return True
+        if ev.action != "add" or ev.subsystem not in self.subsystems or not ev.devname:
+            return False
+        return ev.devname.startswith(NODE_PREFIX.get(ev.subsystem, ""))
 
-    def wait(self, timeout_s: float) -> Uevent | None:
-        """The first matching event within `timeout_s` (all pending ones are read, so a
-        burst wakes once), or None on timeout or `wake()`."""
+    def wait(self, timeout_s: float) -> list[Uevent]:
+        """The matching events that came within `timeout_s`: all pending ones are read, so
+        a burst wakes once; [] on timeout or `wake()`."""
         try:
             src = self.source.fileno()
             ready, _, _ = select.select([src, self._r], [], [], max(0.0, timeout_s))
         except InterruptedError:  # PEP 475 retries; this is for a signal handler raising
-            return None
-        hit: Uevent | None = None
+            return []
+        hits: list[Uevent] = []
         if src in ready:
             for ev in self.source.receive():
                 log.debug("hotplug: %s", ev.describe())
-                if hit is None and self.matches(ev):
-                    hit = ev
+                if self.matches(ev):
+                    hits.append(ev)
                     self.events += 1
         if self._r in ready:
             with contextlib.suppress(BlockingIOError):
                 os.read(self._r, 64)
-        return hit
+        return hits
 
     def wake(self) -> None:
         with contextlib.suppress(OSError):  # full (a wake is pending anyway) or closed

@@ -1,0 +1,135 @@
+"""Hotplug through the kernel's uevents: the watchers, and the real daemon reconnecting.
+
+The guest has no udevd, so the daemon's watcher is the kernel's uevent socket (the
+fallback `open_watcher` picks without udevd). The proof that an event, not the 2 s
+safety-net poll, reopened the device is the daemon's own log line ("on hotplug event
+add ..."): a poll-started reopen does not say it.
+"""
+
+from __future__ import annotations
+
+import time
+
+from trackballd.devices.hotplug import HotplugWatcher, KernelUevents, UdevMonitor
+from trackballd.stream.client import PoseClient
+
+from ..daemon.conftest import start_daemon
+from .conftest import data_files
+
+M90 = next(f for f in data_files("descriptors") if f.id.startswith("logitech_m90_"))
+
+
+def test_watchers_see_the_nodes_of_a_new_device(make_uhid) -> None:
+    """Both event sources without udevd: our socket and pyudev's monitor on the same
+    kernel group (the daemon uses pyudev only when udevd runs)."""
+    subs = ("hidraw", "input")
+    watchers = [
+        HotplugWatcher(KernelUevents(), subs),
+        HotplugWatcher(UdevMonitor(subs, source="kernel"), subs),
+    ]
+    try:
+        make_uhid(M90).create()
+        for w in watchers:
+            seen: set[str] = set()
+            deadline = time.monotonic() + 30
+            while seen != {"hidraw", "input/event"}:
+                assert time.monotonic() < deadline, (w.name, seen)
+                for ev in w.wait(1.0):
+                    assert ev.action == "add", ev
+                    seen.add(ev.devname.rstrip("0123456789"))
+    finally:
+        for w in watchers:
+            w.close()
+
+
+def _status(client: PoseClient, url: str) -> str:
+    st = client.status.get(url)
+    return st.status if st is not None else ""
+
+
+def _until(client: PoseClient, cond, timeout: float, what: str):
+    """Until `cond()` is true, reading poses meanwhile (the pause is the client's recv)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        client.recv(timeout=0.05)
+        if got := cond():
+            return got
+    raise AssertionError(f"no {what} within {timeout:.0f} s; status {client.status}")
+
+
+def _lines(d, url: str, needle: str) -> list[str]:
+    return [ln for ln in list(d.log_lines) if f"{url}: " in ln and needle in ln]
+
+
+URLS = {"hid://046d:c05a": "hidraw", "evdev://046d:c05a": "input/event"}
+
+
+def test_daemon_reopens_on_the_add_event(make_uhid, tmp_path, monkeypatch) -> None:
+    """One daemon reads the same uhid mouse through both backends. Its safety-net poll
+    is pushed out to 10 minutes: every reconnect here is an event's doing."""
+    monkeypatch.setenv("TRACKBALLD_HOTPLUG_POLL_S", "600")
+    first = make_uhid(M90)
+    first.create()
+    args = [a for url in URLS for a in ("--device", url)]
+    d = start_daemon(tmp_path, "", "-vv", *args, start_timeout=120)
+    log = lambda: "".join(d.log_lines)  # noqa: E731
+    try:
+        with PoseClient(d.socket, backoff_s=(0.02, 0.2)) as client:
+            client.connect(timeout=60)
+
+            def all_status(want: str) -> bool:
+                # "stale": open but silent (this mouse sends nothing unless moved)
+                ok = {"connected", "stale"} if want == "connected" else {want}
+                return all(_status(client, url) in ok for url in URLS)
+
+            _until(client, lambda: all_status("connected"), 60, "'connected'")
+            first.destroy()
+            _until(client, lambda: all_status("lost"), 60, "'lost'")
+            for url in URLS:
+                d.wait_log(
+                    f"{url}: waiting for the device (hotplug: kernel uevents; a look every 600 s",
+                    60,
+                )
+
+            # A burst of plugs and unplugs: whatever the daemon catches of it, it tries
+            # to open no more often than the events and its backoff allow.
+            before = {url: len(_lines(d, url, "cannot open")) for url in URLS}
+            t0 = time.monotonic()
+            for _ in range(3):
+                u = make_uhid(M90)
+                u.create()
+                u.destroy()
+
+            def waiting(url: str) -> bool:
+                """Lost again and back to waiting: its newest line is a failed open."""
+                mine = _lines(d, url, "")
+                lost = [i for i, ln in enumerate(mine) if ": lost (" in ln]
+                tried = [i for i, ln in enumerate(mine) if "cannot open" in ln]
+                ups = [i for i, ln in enumerate(mine) if "reconnected" in ln]
+                return bool(lost and tried) and tried[-1] > lost[-1] > max(ups, default=-1)
+
+            def settled() -> bool:  # every open it got during the burst is lost again
+                return all(waiting(url) for url in URLS)
+
+            _until(client, settled, 60, "the end of the burst")
+            burst_s = time.monotonic() - t0
+            for url in URLS:
+                tried = len(_lines(d, url, "cannot open")) - before[url]
+                print(f"{url}: {tried} failed opens during a {burst_s:.1f} s burst (TCG)")
+                # Per create: one wake per drain of its adds (hidraw0; mouse0, event1), then
+                # retries on the backoff for 2 s (<= 6). A reopen that spun: thousands.
+                assert tried <= 3 * 8 + 2, (url, tried, burst_s)
+
+            n = {url: len(_lines(d, url, "reconnected")) for url in URLS}
+            make_uhid(M90).create()
+            for url, node in URLS.items():
+                what = f"{url} reconnect"
+                line = _until(client, lambda u=url: _lines(d, u, "reconnected")[n[u] :], 60, what)
+                # Started by the kernel's add of the node (the poll is 600 s away).
+                if f"on hotplug event add {node}" not in line[0]:
+                    print(log())  # pytest cuts a long assertion message
+                assert f"on hotplug event add {node}" in line[0], line[0]
+            _until(client, lambda: all_status("connected"), 60, "'connected'")
+    finally:
+        d.proc.terminate()
+        d.proc.wait(60)
