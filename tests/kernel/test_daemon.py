@@ -66,6 +66,9 @@ def test_daemon_streams_survives_unplug_and_keeps_the_pose(make_uhid, tmp_path) 
             # hidraw queues reports only for readers that have the node open: wait for the
             # daemon's open (uhid reports it as UHID_OPEN) before moving.
             _wait(client, lambda: uh.opened > 0, 60, "open of the hidraw node")
+            # A mouse that has sent nothing yet is idle, not stale (stale_after_ms is 1 s).
+            _quiet(client, 2.0)
+            assert client.status[URL].status == "connected", client.status
             for _ in range(20):  # left button held, 20 counts right each report
                 uh.send(bytes([0x01, 20, 0, 0]))
             _wait(client, lambda: client.received > 0, 60, "pose")

@@ -32,12 +32,15 @@ def key(r: RelativeMotion) -> tuple[int, int, int, int, int]:
     return (r.dx, r.dy, r.wheel, r.hwheel, r.buttons)
 
 
-def drain(dev, want: int) -> list:
+def drain(dev) -> list:
+    """Everything the device has, until a read finds nothing more (evdev sends nothing
+    for a report that changes nothing, so how many readings come is not known)."""
     got: list = []
-    for _ in range(100):
-        got += [key(r) for r in dev.read(0.2) if isinstance(r, RelativeMotion)]
-        if len(got) >= want:
+    for _ in range(50):
+        batch = [key(r) for r in dev.read(0.3) if isinstance(r, RelativeMotion)]
+        if not batch and got:
             break
+        got += batch
     return got
 
 
@@ -53,8 +56,7 @@ def test_a4tech_second_wheel_agrees_through_hidraw_and_evdev(make_uhid) -> None:
         for rep in MOTION:
             uh.send(rep)
             raw_out += [key(r) for r in _one(hd)]
-        ev_out = drain(ev, 1)
-        ev_out += drain(ev, len(raw_out) - len(ev_out))
+        ev_out = drain(ev)
     print("hidraw:", raw_out, "evdev:", ev_out)
     assert (0, 0, 0, 1, 0) in raw_out and (0, 0, 0, -1, 0) in raw_out  # the second wheel
     assert all(b & BUTTON7 == 0 for *_, b in raw_out)  # button 7 is no button

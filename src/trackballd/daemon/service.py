@@ -571,6 +571,9 @@ class Daemon:
             last = batch[-1]
             if not isinstance(last, DeviceStatus):
                 st.relative = isinstance(last, RelativeMotion)
+            elif last.status is Status.CONNECTED:  # idle from the start if it is a mouse
+                dev = runner.source.device
+                st.relative = dev is not None and dev.info.kind == "relative"
             if st.stale:
                 st.stale = False
                 if server is not None:
