@@ -71,7 +71,8 @@ STAGE2 = r"""# Stage 2 (the host's root, overlaid): a minimal system, then the c
 export PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
 mount -t proc proc /proc
 mount -t sysfs sys /sys
-mount -t tmpfs tmpfs /tmp
+# No tmpfs on /tmp: the overlay already keeps every write in RAM, and the repository
+# (a CI clone) may itself live under the host's /tmp.
 mount -t tmpfs tmpfs /run/user 2>/dev/null || true
 mkdir -p /dev/pts /dev/shm && mount -t devpts devpts /dev/pts && mount -t tmpfs tmpfs /dev/shm
 stty -F /dev/console -onlcr 2>/dev/null || true
