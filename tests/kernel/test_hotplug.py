@@ -72,7 +72,6 @@ def test_daemon_reopens_on_the_add_event(make_uhid, tmp_path, monkeypatch) -> No
     first.create()
     args = [a for url in URLS for a in ("--device", url)]
     d = start_daemon(tmp_path, "", "-vv", *args, start_timeout=120)
-    log = lambda: "".join(d.log_lines)  # noqa: E731
     try:
         with PoseClient(d.socket, backoff_s=(0.02, 0.2)) as client:
             client.connect(timeout=60)
