@@ -15,8 +15,8 @@ import random
 from bench.common import fmt_rate, median_time, table
 from trackballd.devices.evdev.caps import Capabilities
 from trackballd.devices.evdev.decoder import EvdevDecoder
-from trackballd.devices.evdev.evemu import format_event, format_header, parse_evemu
-from trackballd.devices.evdev.librecord import parse_libinput_record
+from trackballd.devices.formats.evemu import format_event, format_header, parse_evemu
+from trackballd.devices.formats.librecord import parse_libinput_record
 from trackballd.devices.hid.decoder import HidDecoder
 
 FRAMES = 100_000

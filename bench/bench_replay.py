@@ -36,9 +36,9 @@ import numpy as np
 
 from bench.common import fmt_rate, table
 from trackballd.controller import Pipeline, PipelineConfig, RelativeBatch
-from trackballd.devices.logfile import encode_rel_block, header_line, render_records
+from trackballd.devices.formats.logfile import encode_rel_block, header_line, render_records
+from trackballd.devices.formats.replay import open_recording
 from trackballd.devices.readings import RelativeMotion
-from trackballd.devices.replay import open_recording
 from trackballd.record.configjson import pipeline_config_to_json
 from trackballd.record.replayer import (
     JsonlPoseSink,

@@ -56,7 +56,7 @@ def test_verbose_and_quiet_after_the_command() -> None:
 
 
 def test_run_help_lists_every_gesture(capsys) -> None:
-    from trackballd.devices.gestures import BUILTINS
+    from trackballd.devices.sim.gestures import BUILTINS
 
     with pytest.raises(SystemExit):
         main(["run", "--help"])

@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from trackballd.controller import PipelineConfig
-from trackballd.devices.logfile import LogWriter
+from trackballd.devices.formats.logfile import LogWriter
 from trackballd.devices.readings import RelativeMotion
 from trackballd.record.configjson import pipeline_config_to_json
 
@@ -47,7 +47,7 @@ def test_paced_replay_interrupted(tmp_path, sig, code) -> None:
 
 
 def test_offline_replay_stops_when_asked(tmp_path) -> None:
-    from trackballd.devices.replay import open_recording
+    from trackballd.devices.formats.replay import open_recording
     from trackballd.record.replayer import MemorySink, Replayer
 
     log = tmp_path / "long.jsonl"

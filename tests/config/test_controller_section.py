@@ -28,7 +28,7 @@ def test_keys_reach_the_pipeline():
         tick_hz = 90
         [profiles.default]
         mode = "turntable"
-        buttons = { view_top = [4], undo = [5], snap = [6] }
+        buttons = { view_top = [4], undo = [5], snap = [6], turntable = [7] }
         """
     )
     pc = cfg.pipeline_config()
@@ -40,6 +40,7 @@ def test_keys_reach_the_pipeline():
     )  # fmt: skip
     assert pc.mapping.mode == "turntable"
     assert (pc.mapping.buttons.view_top, pc.mapping.buttons.undo) == (8, 16)
+    assert pc.mapping.buttons.turntable == 64
     assert cfg.controller.tick_hz == 90.0
     Pipeline(pc)  # and the pipeline takes it
 

@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from trackballd.controller import EYE_TARGET, MappingConfig, Pipeline, PipelineConfig
 from trackballd.controller.inertia import STOP_RAD, WINDOW_NS
 from trackballd.controller.nav import decay
-from trackballd.devices.logfile import decode, encode
+from trackballd.devices.formats.logfile import decode, encode
 from trackballd.devices.readings import (
     AbsolutePosition,
     DeviceStatus,

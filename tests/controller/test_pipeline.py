@@ -353,6 +353,38 @@ def test_button_actions_on_press_edges():
     assert pl.poses() == {0: cfg.eye, 1: cfg.objects[0], 2: cfg.objects[1]}
 
 
+def test_a_turntable_button_selects_turntable_and_the_toggle_leaves_it():
+    bm = ButtonMap(turntable=64, toggle_mode=32)
+    level = PipelineConfig(  # a level eye and object: turntable keeps them level
+        eye=RigTForm((0.2, 0.1, 5.0), Quat.from_axis_angle((0.0, 1.0, 0.0), 0.25)),
+        objects=(RigTForm((0.3, -0.2, 0.0)),),
+        mapping=MappingConfig(buttons=bm, always_drag=True),
+    )
+    pl = Pipeline(level)
+    c = Clock()
+    pl.feed(rel(c, buttons=64))
+    assert pl.mode(DEV) == "turntable"
+    pl.feed(rel(c, buttons=0))
+    pl.feed(rel(c, buttons=64))  # pressed again: stays (a selection, not a toggle)
+    assert pl.mode(DEV) == "turntable"
+    for _ in range(20):
+        pl.feed(rel(c, dx=7, dy=-5, buttons=0))
+    poses = pl.poses()
+    assert poses[1].r != level.objects[0].r
+    # the object's up axis seen from the eye stays in the view's vertical plane; an
+    # arcball drag of the same motion leaves it (the check can fail)
+    up_in_eye = rot(poses[EYE_TARGET].r).inv().apply(rot(poses[1].r).apply([0.0, 1.0, 0.0]))
+    assert abs(up_in_eye[0]) < 1e-12
+    pl.feed(rel(c, buttons=32))
+    assert pl.mode(DEV) == "arcball"  # the toggle's cycle, unchanged, from turntable
+    for _ in range(20):
+        pl.feed(rel(c, dx=7, dy=-5, buttons=0))
+    poses = pl.poses()
+    up_in_eye = rot(poses[EYE_TARGET].r).inv().apply(rot(poses[1].r).apply([0.0, 1.0, 0.0]))
+    assert abs(up_in_eye[0]) > 1e-3
+    assert pl.mode() == "arcball"
+
+
 def test_constrain_button_limits_rotation_to_the_axis():
     bm = ButtonMap(constrain=8)
     pl = Pipeline(scene_config(mapping=MappingConfig(buttons=bm, constraint_axis="body_y")))

@@ -9,7 +9,7 @@ import socket
 
 import pytest
 
-from trackballd.devices.logfile import PoseRecord, iter_log
+from trackballd.devices.formats.logfile import PoseRecord, iter_log
 from trackballd.devices.readings import RelativeMotion
 from trackballd.errors import ProtocolError
 from trackballd.stream import protocol as P

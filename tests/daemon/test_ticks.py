@@ -15,8 +15,8 @@ import numpy as np
 
 from trackballd.config import config_from_toml
 from trackballd.daemon.service import Daemon
+from trackballd.devices.formats.replay import open_recording
 from trackballd.devices.readings import RelativeMotion, Tick
-from trackballd.devices.replay import open_recording
 from trackballd.record.configjson import pipeline_config_from_json
 from trackballd.record.replayer import MemorySink, Replayer
 

@@ -15,7 +15,7 @@ import statistics
 
 from trackballd.devices.base import ReconnectingSource
 from trackballd.devices.readings import DeviceInfo, DeviceStatus, Reading, RelativeMotion
-from trackballd.devices.simulated import SimulatedDevice, VirtualClock
+from trackballd.devices.sim.device import SimulatedDevice, VirtualClock
 
 NS = 1_000_000_000
 LATE_NS = 30_000  # how late each sleep ends (the VM's median is 30-45 us)

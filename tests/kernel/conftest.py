@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from trackballd.devices.hidrecorder import HidRecordingDevice, parse_hid_recording
+from trackballd.devices.formats.hidrecorder import HidRecordingDevice, parse_hid_recording
 
 from .uhid import BUS_USB, UhidDevice, resolve_modalias
 

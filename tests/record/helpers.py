@@ -7,13 +7,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from trackballd.controller import PipelineConfig
+from trackballd.devices.formats.hidrecorder import parse_hid_recording
+from trackballd.devices.formats.logfile import PoseBlock, PoseRecord, iter_log_lines
 from trackballd.devices.hid.decoder import HidDecoder
 from trackballd.devices.hid.descriptor import ReportDescriptor
-from trackballd.devices.hidrecorder import parse_hid_recording
-from trackballd.devices.logfile import PoseBlock, PoseRecord, iter_log_lines
 from trackballd.devices.readings import DeviceInfo, Reading
 from trackballd.devices.serial.decoders import decoder_for
-from trackballd.devices.simulated import VirtualClock, build_from_url
+from trackballd.devices.sim.device import VirtualClock, build_from_url
 from trackballd.devices.urls import parse_device_url
 from trackballd.record.capture import Capture
 from trackballd.record.replayer import PoseColumns
@@ -62,7 +62,7 @@ def recorded_poses(path: Path) -> PoseColumns:
 
 
 def pose_record_list(path: Path) -> list[PoseRecord]:
-    from trackballd.devices.logfile import iter_log
+    from trackballd.devices.formats.logfile import iter_log
 
     with open(path) as f:
         _, recs = iter_log(f, str(path))

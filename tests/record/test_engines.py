@@ -15,7 +15,7 @@ from trackballd.controller import (
     RelativeBatch,
 )
 from trackballd.devices.readings import RelativeMotion
-from trackballd.devices.simulated import SimulatedDevice
+from trackballd.devices.sim.device import SimulatedDevice
 from trackballd.record.replayer import batch_is_exact
 
 GESTURES = ("demo", "random", "drag", "spin")
@@ -123,7 +123,7 @@ def _interleaved_log(tmp_path, cfg, seed):
 @pytest.mark.parametrize("min_batch", [2, 64])
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_auto_is_exact_with_devices_taking_turns(tmp_path, seed, min_batch) -> None:
-    from trackballd.devices.replay import open_recording
+    from trackballd.devices.formats.replay import open_recording
     from trackballd.geometry import RigTForm
     from trackballd.record.replayer import compare_poses, replay_to_columns
 

@@ -8,10 +8,10 @@ import re
 import pytest
 
 from trackballd.cli.main import main
-from trackballd.devices.hidrecorder import parse_hid_recording
+from trackballd.devices.formats.hidrecorder import parse_hid_recording
+from trackballd.devices.formats.replay import detect_format, open_recording
 from trackballd.devices.readings import AbsolutePosition, RelativeMotion
-from trackballd.devices.replay import detect_format, open_recording
-from trackballd.devices.simulated import VirtualClock
+from trackballd.devices.sim.device import VirtualClock
 from trackballd.errors import LogFormatError
 from trackballd.record.capture import Capture
 

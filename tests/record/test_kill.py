@@ -15,9 +15,9 @@ import time
 
 import numpy as np
 
-from trackballd.devices.logfile import PoseRecord
+from trackballd.devices.formats.logfile import PoseRecord
+from trackballd.devices.formats.replay import open_recording
 from trackballd.devices.readings import RelativeMotion
-from trackballd.devices.replay import open_recording
 from trackballd.record.configjson import pipeline_config_from_json
 from trackballd.record.replayer import MemorySink, Replayer
 

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from trackballd.controller import PipelineConfig
-from trackballd.devices.logfile import encode_rel_block, header_line, render_records
+from trackballd.devices.formats.logfile import encode_rel_block, header_line, render_records
+from trackballd.devices.formats.replay import open_recording
 from trackballd.devices.readings import RelativeMotion
-from trackballd.devices.replay import open_recording
 from trackballd.errors import LogFormatError
 from trackballd.record.configjson import pipeline_config_to_json
 from trackballd.record.recorder import reset_control, target_control

@@ -12,9 +12,9 @@ import pytest
 from trackballd.cli.main import main
 from trackballd.controller import MappingConfig, Pipeline, PipelineConfig, Viewport
 from trackballd.controller.config import ButtonMap
-from trackballd.devices.logfile import ControlRecord, iter_log
-from trackballd.devices.replay import open_recording
-from trackballd.devices.simulated import SimulatedDevice
+from trackballd.devices.formats.logfile import ControlRecord, iter_log
+from trackballd.devices.formats.replay import open_recording
+from trackballd.devices.sim.device import SimulatedDevice
 from trackballd.geometry import Quat, RigTForm
 from trackballd.record import Recorder, RecordingPipeline
 from trackballd.record.configjson import pipeline_config_from_json
@@ -185,7 +185,7 @@ def test_daemon_style_viewport_record_replays(tmp_path) -> None:
 
 
 def test_paced_replay_gives_the_offline_poses(tmp_path) -> None:
-    from trackballd.devices.simulated import VirtualClock
+    from trackballd.devices.sim.device import VirtualClock
 
     log = capture_sim(tmp_path, "sim://circle?rate=1000", 1.5)
     rec = open_recording(log)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 
 from trackballd.devices.base import ReconnectingSource
-from trackballd.devices.logfile import ControlRecord, LogWriter, PoseRecord
+from trackballd.devices.formats.logfile import ControlRecord, LogWriter, PoseRecord
+from trackballd.devices.formats.replay import Pacer, ReplayDevice, device_from_url, parse_speed
 from trackballd.devices.readings import DeviceStatus, RelativeMotion, Status
-from trackballd.devices.replay import Pacer, ReplayDevice, device_from_url, parse_speed
-from trackballd.devices.simulated import VirtualClock
+from trackballd.devices.sim.device import VirtualClock
 from trackballd.devices.urls import open_url, parse_device_url
 from trackballd.errors import DeviceError, UnsupportedDevice
 

@@ -9,16 +9,16 @@ from hypothesis import strategies as st
 
 from tests.devices.serial import vectors
 from trackballd.cli.main import main
-from trackballd.devices.readings import RelativeMotion
-from trackballd.devices.replay import detect_format, open_recording
-from trackballd.devices.serialrec import (
+from trackballd.devices.formats.replay import detect_format, open_recording
+from trackballd.devices.formats.serialrec import (
     SerialLine,
     format_chunk,
     format_header,
     is_serial_recording,
     parse_serial_recording,
 )
-from trackballd.devices.simulated import VirtualClock
+from trackballd.devices.readings import RelativeMotion
+from trackballd.devices.sim.device import VirtualClock
 from trackballd.errors import LogFormatError
 from trackballd.record.capture import Capture
 

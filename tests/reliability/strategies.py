@@ -14,7 +14,7 @@ from pathlib import Path
 
 from hypothesis import strategies as st
 
-from trackballd.devices.hidrecorder import parse_hid_recording
+from trackballd.devices.formats.hidrecorder import parse_hid_recording
 from trackballd.devices.serial.decoders import PROTOCOLS
 from trackballd.devices.serial.encode import PacketEncoder
 from trackballd.stream import protocol as P
@@ -271,7 +271,7 @@ def _huge_block_count_crashes() -> bool:
     """Probe for the known bug (test_recording_bugs.py::test_log_block_count_is_bounded): while
     a block's `n` reaches zlib unchecked, huge counts are left out of the fuzz so that it
     keeps looking for other bugs; once fixed, they are fuzzed again automatically."""
-    from trackballd.devices.logfile import decode_line
+    from trackballd.devices.formats.logfile import decode_line
 
     try:
         decode_line(json.dumps({"k": "rels", "d": "a", "n": 2**62, "z": "eJwDAAAAAAE="}))

@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 from trackballd.config import load_config
-from trackballd.devices.logfile import decode_line
+from trackballd.devices.formats.logfile import decode_line
+from trackballd.devices.formats.replay import open_recording
 from trackballd.devices.readings import AbsolutePosition, RelativeMotion
-from trackballd.devices.replay import open_recording
 from trackballd.devices.serial.virtual import VirtualSerialTrackball
 from trackballd.errors import ConfigError, LogFormatError
 from trackballd.stream import protocol as P

@@ -23,9 +23,9 @@ import time
 from pathlib import Path
 
 from trackballd.controller import Pipeline, Pose
-from trackballd.devices.logfile import ControlRecord, PoseRecord
+from trackballd.devices.formats.logfile import ControlRecord, PoseRecord
+from trackballd.devices.formats.replay import open_recording
 from trackballd.devices.readings import DeviceStatus, Reading, RelativeMotion
-from trackballd.devices.replay import open_recording
 from trackballd.devices.serial.decoders import PROTOCOLS, decoder_for
 from trackballd.devices.serial.virtual import VirtualSerialTrackball
 from trackballd.stream import protocol as P

@@ -24,10 +24,10 @@ from hypothesis import strategies as st
 from trackballd.config import config_from_toml, load_config
 from trackballd.controller import Pipeline, Pose
 from trackballd.daemon import Daemon
+from trackballd.devices.formats.hidrecorder import parse_hid_recording
+from trackballd.devices.formats.logfile import ControlRecord, PoseRecord, iter_log
 from trackballd.devices.hid.decoder import HidDecoder
 from trackballd.devices.hid.descriptor import ReportDescriptor
-from trackballd.devices.hidrecorder import parse_hid_recording
-from trackballd.devices.logfile import ControlRecord, PoseRecord, iter_log
 from trackballd.devices.readings import (
     AbsolutePosition,
     DeviceStatus,
@@ -346,7 +346,7 @@ def _write(text: str, suffix: str) -> str:
 @pytest.mark.timeout(900)
 def test_recordings_of_every_format(tier: str) -> None:
     """hid-recorder and serialrec files through the replay reader (and the log format)."""
-    from trackballd.devices.replay import open_recording
+    from trackballd.devices.formats.replay import open_recording
 
     def check(case: tuple[str, bool]) -> None:
         text, skip_bad = case

@@ -133,7 +133,7 @@ def test_render_replays_a_log_of_readings_first(egl_ctx, tmp_path, capsys):
     The frame count follows the readings' time span (1.0 s at 10 fps: 11 frames)."""
     from PIL import Image
 
-    from trackballd.devices.logfile import LogWriter
+    from trackballd.devices.formats.logfile import LogWriter
     from trackballd.devices.readings import RelativeMotion
 
     log = tmp_path / "drag.jsonl"
@@ -214,7 +214,7 @@ def test_render_a_recording_with_the_config_it_is_used_with(egl_ctx, tmp_path, c
     """A dedicated trackball's recording has motion but no button: with the recorded
     (default) mapping nothing is dragged and render says to pass --config; with a
     config where the device rotates on any motion (`always_drag`), it renders."""
-    from trackballd.devices.logfile import LogWriter
+    from trackballd.devices.formats.logfile import LogWriter
     from trackballd.devices.readings import RelativeMotion
 
     log = tmp_path / "ball.jsonl"

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import Config, load_config, overrides_from_dotted
-from ..devices.gestures import BUILTINS
+from ..devices.sim.gestures import BUILTINS
 from ..errors import ConfigError
 from .options import host_port
 

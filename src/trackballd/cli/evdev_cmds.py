@@ -159,7 +159,7 @@ def _with_evdev_decode(hid_decode: Command) -> Command:
 def _evdev_format(path: str) -> str | None:
     if path == "-":
         return None  # standard input is read by the hid-recorder decoder
-    from ..devices.evdev.recordings import sniff
+    from ..devices.formats.evdevrec import sniff
 
     try:
         with open(path, encoding="utf-8", errors="replace") as f:
@@ -170,7 +170,7 @@ def _evdev_format(path: str) -> str | None:
 
 
 def decode_evdev_file(path: str, fmt: str, *, skip_bad: bool = False) -> int:
-    from ..devices.evdev.recordings import open_evdev_recording
+    from ..devices.formats.evdevrec import open_evdev_recording
     from ..devices.readings import AbsolutePosition, MultiAxis, RelativeMotion
     from ..errors import LogFormatError
     from .hid_cmds import reading_json

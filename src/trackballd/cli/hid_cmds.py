@@ -20,11 +20,11 @@ import logging
 import sys
 from typing import Any
 
+from ..devices.formats.hidrecorder import HidRecording, parse_hid_recording
 from ..devices.hid.backend import BACKEND_MODULES, DEFAULT_BACKEND
 from ..devices.hid.decoder import KIND_LABELS, HidDecoder
 from ..devices.hid.descriptor import ReportDescriptor
 from ..devices.hid.profiles import get_profile, profile_for
-from ..devices.hidrecorder import HidRecording, parse_hid_recording
 from ..devices.readings import AbsolutePosition, Motion, MultiAxis, RelativeMotion
 from ..errors import DescriptorError, DeviceError, LogFormatError, ReportError
 
@@ -246,7 +246,7 @@ def _read_text(path: str) -> str:
 
 
 def run_decode(args: argparse.Namespace) -> int:
-    from ..devices.replay import detect_format
+    from ..devices.formats.replay import detect_format
 
     path = args.file
     text = _read_text(path)

@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from ..controller import PipelineConfig
+from ..devices.formats.replay import DEFAULT_MAX_PAUSE_MS, Recording, open_recording, parse_speed
 from ..devices.readings import DeviceInfo
-from ..devices.replay import DEFAULT_MAX_PAUSE_MS, Recording, open_recording, parse_speed
 from ..errors import ConfigError
 
 DEFAULT_RECORD_URL = "sim://demo"

@@ -21,11 +21,11 @@ import sys
 from pathlib import Path
 
 from ..devices.base import SystemClock
-from ..devices.gestures import BUILTINS, builtin, load_script
 from ..devices.readings import RelativeMotion
 from ..devices.serial.decoders import PROTOCOLS
 from ..devices.serial.virtual import VirtualSerialTrackball
-from ..devices.simulated import SimulatedDevice
+from ..devices.sim.device import SimulatedDevice
+from ..devices.sim.gestures import BUILTINS, builtin, load_script
 from ..errors import DeviceError
 
 # 1200 bps 7N1: 9 bit times a byte, 3-4 bytes a packet -> ~40 packets/s at most.

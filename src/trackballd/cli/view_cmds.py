@@ -192,7 +192,7 @@ def poses_to_render(path: str, read_poses: Any, config_path: str | None = None) 
     """Poses from a pose file (`tail --json`, `replay --out`), or from a recording's pose
     records; a recording without poses (a hid-recorder or serialrec file, a log of
     readings only) is replayed offline through the pipeline first."""
-    from ..devices.logfile import is_trackballd_log
+    from ..devices.formats.logfile import is_trackballd_log
 
     first = ""
     with contextlib.suppress(OSError, UnicodeDecodeError), open(path, encoding="utf-8") as f:
@@ -220,7 +220,7 @@ def poses_to_render(path: str, read_poses: Any, config_path: str | None = None) 
 def render_homes(path: str, config_path: str | None) -> Any:
     """The scene's pipeline config for `render`: --config's, else a recording's header
     (a trackballd log carries the daemon's), else None (a pose file has no scene)."""
-    from ..devices.replay import open_recording
+    from ..devices.formats.replay import open_recording
     from .record_cmds import replay_config
 
     try:
@@ -233,7 +233,7 @@ def render_homes(path: str, config_path: str | None) -> Any:
 
 
 def replay_poses(path: str, config_path: str | None = None) -> list[Any]:
-    from ..devices.replay import open_recording
+    from ..devices.formats.replay import open_recording
     from ..record.replayer import Replayer
     from .record_cmds import replay_config
 

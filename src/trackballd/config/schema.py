@@ -196,6 +196,7 @@ class ButtonsSection(_Model):
     reset: ButtonList | None = None
     constrain: ButtonList | None = None
     toggle_mode: ButtonList | None = None
+    turntable: ButtonList | None = None
     stop_spin: ButtonList | None = None
     snap: ButtonList | None = None
     undo: ButtonList | None = None

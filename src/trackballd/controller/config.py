@@ -36,6 +36,7 @@ class ButtonMap:
     reset: int = 0
     constrain: int = 0  # held with rotate: rotation about `constraint_axis` only
     toggle_mode: int = 0
+    turntable: int = 0  # press: turntable mode for this device (the viewer's `t`)
     # navigation (press edge); any press also stops a spin
     stop_spin: int = 0
     snap: int = 0  # the nearest axis-aligned view

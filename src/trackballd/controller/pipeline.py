@@ -424,7 +424,7 @@ class Pipeline:
         return dev
 
     def _press_actions(self, dev: _Dev, presses: int, moved: list[int]) -> None:
-        """Press-edge actions: reset, next target, toggle mode. Any press stops a spin."""
+        """Press-edge actions: reset, next target, toggle mode, turntable. Any press stops a spin."""
         self._spin = None
         self._anim = None
         bm = dev.mapping.buttons
@@ -441,11 +441,14 @@ class Pipeline:
             self._nav_presses(bm, presses, moved)
         if presses & bm.toggle_mode:
             # the seed's balls in turn; turntable (a different kind of control) is left
-            # by the toggle but not entered: set it in the profile or with a "mode" message
+            # by the toggle but entered only by its own button, the profile or a "mode"
+            # message, so existing toggle configs keep their cycle
             mode = dev.mapping.mode
             cycle = _TOGGLE_CYCLE
             nxt = cycle[(cycle.index(mode) + 1) % len(cycle)] if mode in cycle else cycle[0]
             self.set_mode(nxt, dev.device_id)
+        if presses & bm.turntable and not presses & bm.toggle_mode:
+            self.set_mode("turntable", dev.device_id)
 
     def _nav_presses(self, bm: ButtonMap, presses: int, moved: list[int]) -> None:
         """Snap, view, undo and redo buttons (stop_spin needs nothing more: a press stops)."""

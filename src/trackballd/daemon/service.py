@@ -27,7 +27,7 @@ from typing import Any
 from ..config import Config, DeviceEntry, OpentrackOutput, SpnavOutput, diff_devices
 from ..controller import EYE_TARGET, Pipeline, Pose
 from ..devices.base import ReconnectingSource
-from ..devices.logfile import ControlRecord, LogWriter
+from ..devices.formats.logfile import ControlRecord, LogWriter
 from ..devices.readings import DeviceStatus, Reading, RelativeMotion, Status, Tick
 from ..devices.urls import open_url
 from ..errors import ConfigError, RecordingError, TrackballdError

@@ -89,9 +89,8 @@ class Contact:
 @dataclass(frozen=True, slots=True)
 class Contacts:
     """Every finger on a multitouch surface at one moment (touchpads, touch screens), within
-    the surface's logical range, in slot order. Not yet a `Reading`: decoders hand these to
-    a callback of their own (evdev's `on_contacts`) until the pipeline maps touch gestures
-    (controller/touch.py has the pure mapping)."""
+    the surface's logical range, in slot order (controller/touch.py maps two of them in a
+    row to a gesture)."""
 
     contacts: tuple[Contact, ...] = ()
     x_min: int = 0
@@ -151,7 +150,7 @@ class Tick:
     kind = "tick"
 
 
-Reading = RelativeMotion | AbsolutePosition | MultiAxis | DeviceStatus | Tick
+Reading = RelativeMotion | AbsolutePosition | MultiAxis | Contacts | DeviceStatus | Tick
 """Anything a device source yields (and the daemon's ticks)."""
 
 Motion = RelativeMotion | AbsolutePosition | MultiAxis

@@ -22,8 +22,8 @@ from .base import Device
 BACKENDS: dict[str, str] = {
     "hid": "trackballd.devices.hid.backend",
     "serial": "trackballd.devices.serial.transport",
-    "sim": "trackballd.devices.simulated",
-    "replay": "trackballd.devices.replay",
+    "sim": "trackballd.devices.sim.device",
+    "replay": "trackballd.devices.formats.replay",
     "evdev": "trackballd.devices.evdev.backend",
 }
 

@@ -25,12 +25,12 @@ from typing import Any
 
 from ..controller import Pipeline, PipelineConfig
 from ..devices.base import Clock, Device, ReconnectingSource, SystemClock
-from ..devices.hidrecorder import format_event
-from ..devices.hidrecorder import format_header as hid_header
-from ..devices.logfile import DEFAULT_FLUSH_INTERVAL_NS, BufferedFileWriter
+from ..devices.formats.hidrecorder import format_event
+from ..devices.formats.hidrecorder import format_header as hid_header
+from ..devices.formats.logfile import DEFAULT_FLUSH_INTERVAL_NS, BufferedFileWriter
+from ..devices.formats.serialrec import SerialLine, format_chunk
+from ..devices.formats.serialrec import format_header as serial_header
 from ..devices.readings import DeviceInfo
-from ..devices.serialrec import SerialLine, format_chunk
-from ..devices.serialrec import format_header as serial_header
 from ..devices.urls import open_url
 from ..errors import DeviceError, RecordingError
 from .recorder import Recorder, RecordingPipeline
@@ -155,8 +155,8 @@ def evemu_writer_for(dev: Any, path: str | os.PathLike[str], **kw: Any) -> _RawW
     """The evemu writer for an opened evdev device: its capabilities, then one E: line per
     event (the raw tap hands on `RAW_EVENT`-packed type, code, value)."""
     from ..devices.evdev.backend import RAW_EVENT
-    from ..devices.evdev.evemu import format_event as evemu_event
-    from ..devices.evdev.evemu import format_header as evemu_header
+    from ..devices.formats.evemu import format_event as evemu_event
+    from ..devices.formats.evemu import format_header as evemu_header
 
     caps = getattr(dev, "caps", None)
     if caps is None:

@@ -24,7 +24,12 @@ from typing import Any
 
 from .. import __version__
 from ..controller import Pipeline, PipelineConfig, Pose, Viewport
-from ..devices.logfile import DEFAULT_FLUSH_INTERVAL_NS, ControlRecord, LogWriter, PoseRecord
+from ..devices.formats.logfile import (
+    DEFAULT_FLUSH_INTERVAL_NS,
+    ControlRecord,
+    LogWriter,
+    PoseRecord,
+)
 from ..devices.readings import DeviceInfo, Reading
 from ..errors import RecordingError
 from ..geometry import Quat, RigTForm

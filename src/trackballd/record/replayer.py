@@ -52,9 +52,15 @@ from numpy.typing import NDArray
 
 from ..controller import Pipeline, PipelineConfig, Pose, PoseBatch, RelativeBatch
 from ..devices.base import Clock, SystemClock
-from ..devices.logfile import ControlRecord, PoseBlock, PoseRecord, RelBlock, decode_rel_blocks
+from ..devices.formats.logfile import (
+    ControlRecord,
+    PoseBlock,
+    PoseRecord,
+    RelBlock,
+    decode_rel_blocks,
+)
+from ..devices.formats.replay import Pacer, Recording
 from ..devices.readings import RelativeMotion
-from ..devices.replay import Pacer, Recording
 from ..errors import LogFormatError, RecordingError, TrackballdError
 from .recorder import apply_control
 

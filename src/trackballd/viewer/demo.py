@@ -1,6 +1,6 @@
 """A short GIF of the controller at work, rendered headless (for `trackballd demo` with no display).
 
-Readings come from `trackballd.devices.simulated` when it exists, else from
+Readings come from `trackballd.devices.sim.device` when it exists, else from
 the scripted mouse gestures below; either way they go through a real
 Pipeline, and every frame shows its poses and sphere at that instant.
 """
@@ -79,7 +79,7 @@ def scripted_gestures(
 
 def _simulated_readings(seconds: float) -> Iterator[Reading] | None:
     try:
-        from ..devices.simulated import SimulatedDevice
+        from ..devices.sim.device import SimulatedDevice
     except ImportError:
         return None
     dev = SimulatedDevice()

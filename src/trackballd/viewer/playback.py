@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..controller.pose import EYE_TARGET, Pose
-from ..devices.logfile import PoseRecord, is_trackballd_log, iter_log
+from ..devices.formats.logfile import PoseRecord, is_trackballd_log, iter_log
 from ..errors import LogFormatError, TrackballdError
 from ..geometry import Quat, RigTForm
 

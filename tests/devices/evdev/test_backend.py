@@ -25,7 +25,7 @@ from trackballd.devices.evdev.backend import (
     caps_from_device,
     parse_evdev_url,
 )
-from trackballd.devices.evdev.evemu import parse_evemu
+from trackballd.devices.formats.evemu import parse_evemu
 from trackballd.devices.readings import MultiAxis, RelativeMotion
 from trackballd.devices.urls import open_url, parse_device_url
 from trackballd.errors import DeviceError, DeviceLost, UnsupportedDevice

@@ -21,7 +21,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from trackballd.devices.hidrecorder import parse_hid_recording
+from trackballd.devices.formats.hidrecorder import parse_hid_recording
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "hid"
 

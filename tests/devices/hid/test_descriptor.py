@@ -7,9 +7,9 @@ import re
 
 import pytest
 
+from trackballd.devices.formats.hidrecorder import parse_hid_recording
 from trackballd.devices.hid import usages as U
 from trackballd.devices.hid.descriptor import ReportDescriptor, sign_extend
-from trackballd.devices.hidrecorder import parse_hid_recording
 from trackballd.errors import DescriptorError, ReportError
 
 from .fakehid import DATA

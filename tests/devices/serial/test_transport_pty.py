@@ -265,7 +265,7 @@ def test_missing_port_is_a_device_error_with_a_hint(tmp_path: Path) -> None:
 def test_auto_that_assumed_wrong_warns_once_with_the_likely_protocol(protocol, caplog) -> None:
     """`protocol=auto` on a device that gives no identification assumes mousesystems; a
     `text` or `sun` device then decodes to nothing, which must not stay silent."""
-    from trackballd.devices.simulated import VirtualClock
+    from trackballd.devices.sim.device import VirtualClock
 
     clock = VirtualClock(10**9)
     with VirtualSerialTrackball(protocol, answer_id=False) as m:

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from ..errors import ConfigError
+from ...errors import ConfigError
 
 Kind = Literal["relative", "absolute", "multiaxis"]
 KINDS: tuple[Kind, ...] = ("relative", "absolute", "multiaxis")

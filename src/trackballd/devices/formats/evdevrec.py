@@ -13,13 +13,13 @@ import logging
 from collections.abc import Iterator
 
 from ...errors import LogFormatError
-from ..logfile import Record
+from ..evdev.caps import KIND_NONE
+from ..evdev.decoder import EvdevDecoder
 from ..readings import DeviceInfo
-from ..replay import ReadStats, Recording
-from .caps import KIND_NONE
-from .decoder import EvdevDecoder
 from .evemu import EvdevRecording, is_evemu, parse_evemu
 from .librecord import is_libinput_record, parse_libinput_record
+from .logfile import Record
+from .replay import ReadStats, Recording
 
 FORMATS = ("evemu", "libinput")
 

@@ -43,8 +43,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ..errors import DescriptorError, DeviceError, LogFormatError, ReportError, UnsupportedDevice
-from .base import Clock, SystemClock
+from ...errors import DescriptorError, DeviceError, LogFormatError, ReportError, UnsupportedDevice
+from ..base import Clock, SystemClock
+from ..readings import DeviceInfo, DeviceStatus, Reading, Status
+from ..urls import DeviceURL, url_flag
 from .hidrecorder import HidRecording, HidRecordingDevice, parse_hid_recording
 from .logfile import (
     Block,
@@ -56,9 +58,7 @@ from .logfile import (
     iter_log,
     iter_log_lines,
 )
-from .readings import DeviceInfo, DeviceStatus, Reading, Status
 from .serialrec import SerialRecording, is_serial_recording, parse_serial_recording
-from .urls import DeviceURL, url_flag
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +90,7 @@ def detect_format(path: str | os.PathLike[str], head: str | None = None) -> str:
         return "log"
     if is_serial_recording(head):
         return "serial"
-    from .evdev.recordings import sniff  # evemu and libinput record: before hid (E:, N:, I:)
+    from .evdevrec import sniff  # evemu and libinput record: before hid (E:, N:, I:)
 
     evdev_fmt = sniff(head)
     if evdev_fmt is not None:
@@ -171,7 +171,7 @@ def open_recording(
     if fmt == "serial":
         return _open_serial(p, skip_bad)
     if fmt in ("evemu", "libinput"):
-        from .evdev.recordings import open_evdev_recording
+        from .evdevrec import open_evdev_recording
 
         return open_evdev_recording(p, _read_text(p), fmt, skip_bad=skip_bad)
     raise LogFormatError(f"unknown recording format {fmt!r} (use {', '.join(FORMATS)})", p)
@@ -264,9 +264,9 @@ def hid_device_id(dev: HidRecordingDevice, taken: set[str]) -> str:
 
 def _open_hid(path: str, skip_bad: bool) -> Recording:
     # imported here: the HID decoder is only needed for HID recordings
-    from .hid.decoder import KIND_NONE, HidDecoder
-    from .hid.descriptor import ReportDescriptor
-    from .hid.profiles import profile_for
+    from ..hid.decoder import KIND_NONE, HidDecoder
+    from ..hid.descriptor import ReportDescriptor
+    from ..hid.profiles import profile_for
 
     text = _read_text(path)
     stats = ReadStats()
@@ -372,7 +372,7 @@ def _serial_options(rec: SerialRecording, path: str) -> dict[str, Any]:
 
 
 def _open_serial(path: str, skip_bad: bool) -> Recording:
-    from .serial.decoders import decoder_for
+    from ..serial.decoders import decoder_for
 
     text = _read_text(path)
     rec = parse_serial_recording(text, path, skip_bad=skip_bad)

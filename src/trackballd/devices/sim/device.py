@@ -31,8 +31,18 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ..errors import ConfigError, DeviceError, DeviceLost
-from .base import Clock, SystemClock
+from ...errors import ConfigError, DeviceError, DeviceLost
+from ..base import Clock, SystemClock
+from ..readings import (
+    AbsolutePosition,
+    DeviceInfo,
+    DeviceStatus,
+    MultiAxis,
+    Reading,
+    RelativeMotion,
+    Status,
+)
+from ..urls import DeviceURL, url_flag
 from .gestures import (
     BUILTINS,
     FAULT_KEYS,
@@ -45,16 +55,6 @@ from .gestures import (
     builtin,
     load_script,
 )
-from .readings import (
-    AbsolutePosition,
-    DeviceInfo,
-    DeviceStatus,
-    MultiAxis,
-    Reading,
-    RelativeMotion,
-    Status,
-)
-from .urls import DeviceURL, url_flag
 
 log = logging.getLogger(__name__)
 

@@ -23,8 +23,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from ...errors import LogFormatError
-from . import codes as C
-from .caps import AbsInfo, Capabilities
+from ..evdev import codes as C
+from ..evdev.caps import AbsInfo, Capabilities
 
 # the highest code of each type (input-event-codes.h *_MAX): how many B: bytes a type has
 TYPE_MAX = {1: 0x2FF, 2: 0x0F, 3: 0x3F, 4: 0x07, 5: 0x10, 0x11: 0x0F, 0x12: 0x07, 0x15: 0x7F}

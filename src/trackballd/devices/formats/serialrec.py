@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..errors import LogFormatError
+from ...errors import LogFormatError
 from .hidrecorder import parse_timestamp
 
 FORMAT = "trackballd-serialrec"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from trackballd.devices.gestures import (
+from trackballd.devices.sim.gestures import (
     BUILTIN_TOML,
     BUILTINS,
     STEP_TYPES,

@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 
 from trackballd.devices.base import Backoff, Device, ReconnectingSource, SystemClock
-from trackballd.devices.gestures import Faults, parse_script
 from trackballd.devices.readings import (
     AbsolutePosition,
     DeviceStatus,
@@ -18,7 +17,7 @@ from trackballd.devices.readings import (
     RelativeMotion,
     Status,
 )
-from trackballd.devices.simulated import (
+from trackballd.devices.sim.device import (
     DEFAULT_URL,
     SimulatedDevice,
     VirtualClock,
@@ -26,6 +25,7 @@ from trackballd.devices.simulated import (
     device_from_url,
     forget_devices,
 )
+from trackballd.devices.sim.gestures import Faults, parse_script
 from trackballd.devices.urls import open_url, parse_device_url
 from trackballd.errors import DeviceError, DeviceLost
 

@@ -57,8 +57,8 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import LogFormatError, RecordingError
-from .readings import (
+from ...errors import LogFormatError, RecordingError
+from ..readings import (
     AbsolutePosition,
     DeviceStatus,
     MultiAxis,

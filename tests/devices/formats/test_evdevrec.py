@@ -12,15 +12,15 @@ from hypothesis import strategies as st
 
 from trackballd.devices.evdev import codes as C
 from trackballd.devices.evdev.caps import AbsInfo, Capabilities
-from trackballd.devices.evdev.evemu import (
+from trackballd.devices.formats.evemu import (
     format_event,
     format_header,
     is_evemu,
     parse_evemu,
 )
-from trackballd.devices.evdev.librecord import is_libinput_record, parse_libinput_record
+from trackballd.devices.formats.librecord import is_libinput_record, parse_libinput_record
+from trackballd.devices.formats.replay import ReplayDevice, detect_format, open_recording
 from trackballd.devices.readings import AbsolutePosition, RelativeMotion
-from trackballd.devices.replay import ReplayDevice, detect_format, open_recording
 from trackballd.errors import LogFormatError
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "evdev"
@@ -275,7 +275,7 @@ def _strs(x: object) -> object:
 @pytest.mark.parametrize("text", [G903.read_text(), SYNAPTICS.read_text(), WITH_LIBINPUT])
 def test_yaml_subset_agrees_with_pyyaml(text: str) -> None:
     yaml = pytest.importorskip("yaml")
-    from trackballd.devices.evdev.librecord import parse_yaml_subset
+    from trackballd.devices.formats.librecord import parse_yaml_subset
 
     assert _strs(_plain(parse_yaml_subset(text))) == _strs(yaml.safe_load(text))
 
@@ -356,7 +356,7 @@ _tree = st.recursive(
 @given(st.dictionaries(_key, _tree, min_size=1, max_size=4), st.booleans())
 def test_yaml_subset_agrees_with_pyyaml_on_generated_documents(doc: dict, indent_seq: bool) -> None:
     yaml = pytest.importorskip("yaml")
-    from trackballd.devices.evdev.librecord import parse_yaml_subset
+    from trackballd.devices.formats.librecord import parse_yaml_subset
 
     class Dumper(yaml.SafeDumper):
         def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..errors import LogFormatError
+from ...errors import LogFormatError
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from trackballd.devices.logfile import (
+from trackballd.devices.formats.logfile import (
     ControlRecord,
     LogReadStats,
     LogWriter,
@@ -324,7 +324,7 @@ def test_bad_control_arguments_are_named() -> None:
 def test_consecutive_blocks_decode_at_once_as_one_by_one(blocks) -> None:
     import numpy as np
 
-    from trackballd.devices.logfile import RelBlock, decode_line, decode_rel_blocks
+    from trackballd.devices.formats.logfile import RelBlock, decode_line, decode_rel_blocks
 
     lines = [render_records([RelativeMotion(dx, dy, w, hw, b & 0xFFFF, t_ns=t, seq=s)
                              for t, s, dx, dy, w, hw, b in rows]) for rows in blocks]  # fmt: skip
@@ -368,7 +368,7 @@ def test_a_block_that_inflates_beyond_its_count_is_refused_cheaply() -> None:
 def test_a_disk_filling_up_mid_flush_leaves_only_complete_lines(tmp_path, monkeypatch) -> None:
     import errno
 
-    from trackballd.devices import logfile
+    from trackballd.devices.formats import logfile
 
     path = tmp_path / "full.jsonl"
     w = LogWriter(path, flush_interval_ns=10**18, compact=False)

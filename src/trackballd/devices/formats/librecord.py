@@ -35,8 +35,8 @@ import re
 from dataclasses import dataclass
 
 from ...errors import LogFormatError
-from . import codes as C
-from .caps import AbsInfo, Capabilities
+from ..evdev import codes as C
+from ..evdev.caps import AbsInfo, Capabilities
 from .evemu import EvdevRecording, RecordedEvent
 
 SUPPORTED_VERSIONS = (1,)

@@ -1,0 +1,1 @@
+"""The simulated device (`sim://`): scripted gestures with the timing and noise of real ones."""
