@@ -37,7 +37,7 @@ def _imports(path: Path) -> list[tuple[int, list[str]]]:
     """(line, absolute module path split on dots) for every trackballd import in a file."""
     rel = path.relative_to(SRC.parent).with_suffix("")
     parts = list(rel.parts)
-    pkg = parts[:-1] if parts[-1] != "__init__" else parts[:-1]
+    pkg = parts[:-1]  # a module's package; an __init__'s own package is parts[:-1] too
     out: list[tuple[int, list[str]]] = []
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom):
@@ -48,7 +48,7 @@ def _imports(path: Path) -> list[tuple[int, list[str]]]:
                 mod = (node.module or "").split(".")
             if mod[0] != "trackballd":
                 continue
-            if node.module is None or node.level == 0 and len(mod) < 3:
+            if node.module is None or (node.level == 0 and len(mod) < 3):
                 out.extend((node.lineno, [*mod, a.name]) for a in node.names)
             else:
                 out.append((node.lineno, mod))

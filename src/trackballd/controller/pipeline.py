@@ -424,7 +424,7 @@ class Pipeline:
         return dev
 
     def _press_actions(self, dev: _Dev, presses: int, moved: list[int]) -> None:
-        """Press-edge actions: reset, next target, toggle mode, turntable. Any press stops a spin."""
+        """Press-edge actions: reset, next target, mode buttons, views. Any press stops a spin."""
         self._spin = None
         self._anim = None
         bm = dev.mapping.buttons
