@@ -1,5 +1,10 @@
-"""Input sources: HID (hidapi), serial (pyserial), simulated, replay; all yield `Reading`s."""
+"""Input sources: HID (hidapi), serial (pyserial), evdev, simulated, replay; all yield `Reading`s.
 
+A backend per subpackage (`hid/`, `serial/`, `evdev/`, `sim/`), the recording formats in
+`formats/`.
+"""
+
+from . import _moved
 from .readings import (
     AbsolutePosition,
     DeviceInfo,
@@ -21,3 +26,5 @@ __all__ = [
     "RelativeMotion",
     "Status",
 ]
+
+_moved.install()

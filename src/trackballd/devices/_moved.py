@@ -1,0 +1,52 @@
+"""The module paths before the per-backend layout, kept importable for scripts written
+against them (`import trackballd.devices.logfile` gives `trackballd.devices.formats.logfile`
+itself, with a DeprecationWarning naming the new path). No code of ours uses them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.abc
+import importlib.machinery
+import importlib.util
+import sys
+import warnings
+from collections.abc import Sequence
+from types import ModuleType
+
+MOVED = {
+    "trackballd.devices.logfile": "trackballd.devices.formats.logfile",
+    "trackballd.devices.hidrecorder": "trackballd.devices.formats.hidrecorder",
+    "trackballd.devices.serialrec": "trackballd.devices.formats.serialrec",
+    "trackballd.devices.replay": "trackballd.devices.formats.replay",
+    "trackballd.devices.evdev.evemu": "trackballd.devices.formats.evemu",
+    "trackballd.devices.evdev.librecord": "trackballd.devices.formats.librecord",
+    "trackballd.devices.evdev.recordings": "trackballd.devices.formats.evdevrec",
+    "trackballd.devices.simulated": "trackballd.devices.sim.device",
+    "trackballd.devices.gestures": "trackballd.devices.sim.gestures",
+}
+
+
+class _Alias(importlib.abc.Loader):
+    def __init__(self, new: str) -> None:
+        self.new = new
+
+    def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
+        warnings.warn(f"{spec.name} is now {self.new}", DeprecationWarning, stacklevel=2)
+        return importlib.import_module(self.new)
+
+    def exec_module(self, module: ModuleType) -> None:
+        pass  # the real module ran when it was imported under its own name
+
+
+class _Finder(importlib.abc.MetaPathFinder):
+    def find_spec(
+        self, fullname: str, path: Sequence[str] | None, target: ModuleType | None = None
+    ) -> importlib.machinery.ModuleSpec | None:
+        new = MOVED.get(fullname)
+        return None if new is None else importlib.util.spec_from_loader(fullname, _Alias(new))
+
+
+def install() -> None:
+    if not any(isinstance(f, _Finder) for f in sys.meta_path):
+        sys.meta_path.append(_Finder())
