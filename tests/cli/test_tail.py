@@ -54,3 +54,29 @@ def test_human_output_shows_a_short_unplug_on_stderr(tmp_path) -> None:
     kinds = [ln.split()[2] for ln in lines]
     i = kinds.index("lost")
     assert kinds[i + 1] == "connected", lines
+
+
+def test_json_prints_the_daemons_state_once_it_is_known(tmp_path) -> None:
+    conf = (
+        "[scene]\ntarget = 2\n[[scene.objects]]\ntranslation = [0, 0, 0]\n"
+        "[[scene.objects]]\ntranslation = [1.5, 0, 0]\n"
+        '[profiles.default]\nmode = "turntable"\n'
+        '[[devices]]\nurl = "sim://circle?rate=50"\nid = "sim"\n'
+    )
+    d = start_daemon(tmp_path, conf)
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket), "--json",
+             "--count", "5"],
+            capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
+        )  # fmt: skip
+    finally:
+        d.proc.kill()
+        d.proc.wait(10)
+    assert r.returncode == 0, r.stderr
+    objs = [json.loads(line) for line in r.stdout.splitlines()]
+    states = [o for o in objs if o.get("event") == "state"]
+    assert len(states) == 1, objs  # sent on connect; nothing changed after
+    (st,) = states
+    assert (st["target"], st["n_targets"], st["mode"], st["pivot"]) == (2, 3, "turntable", None)
+    assert sum("seq" in o for o in objs) == 5

@@ -8,7 +8,7 @@ import sys
 from ..controller import Pose
 from ..errors import ProtocolError, TrackballdError
 from ..stream.client import DeviceState, PoseClient
-from ..stream.jsonfmt import pose_to_json, status_to_json
+from ..stream.jsonfmt import pose_to_json, state_to_json, status_to_json
 from .options import TOKEN_ENV, add_token_options, read_token, tcp_arg
 
 __all__ = ["TOKEN_ENV", "register", "run"]
@@ -24,7 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
             "or with --json as JSON Lines on stdout, one object per line (jq reads them; "
             "json.tool, which wants one document, does not): poses as {seq, t_ns, device, "
             "target, t [x, y, z], q [w, x, y, z]}, status changes as {event: status, device, "
-            "status, detail, t_ns}."
+            "status, detail, t_ns}, and the daemon's navigation state (on connect and when "
+            "its target, mode, pivot or spin changes) as {event: state, target, n_targets, "
+            "mode, pivot, spin_rad_s, animating, t_ns}."
         ),
     )
     where = p.add_mutually_exclusive_group()
@@ -37,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--json",
         action="store_true",
-        help="JSON Lines on stdout: one object per pose or status change",
+        help="JSON Lines on stdout: one object per pose, status or state change",
     )
     p.add_argument(
         "--timeout",
@@ -76,11 +78,40 @@ def run(args: argparse.Namespace) -> int:
     client = PoseClient(
         args.socket, tcp=args.tcp, token=read_token(args), reconnect=True, on_status=on_status
     )
+    said: tuple[object, ...] | None = None
+
+    def show_state() -> None:
+        # The STATE message comes on connect and on each change; the stamp alone
+        # changing (a re-send) is not news.
+        nonlocal said
+        st = client.state
+        if st is None:
+            return
+        key = (st.target, st.n_targets, st.mode, st.pivot, st.spin_rad_s, st.animating)
+        if key == said:
+            return
+        said = key
+        if args.json:
+            out.write(state_to_json(*key, st.t_ns) + "\n")
+            out.flush()
+        else:
+            what = "the eye" if st.target == 0 else f"object {st.target}"
+            pivot = "each target's origin" if st.pivot is None else str(list(st.pivot))
+            spin = f", spinning {st.spin_rad_s:.3g} rad/s" if st.spin_rad_s else ""
+            print(
+                f"# state: target {what} (of {st.n_targets} targets), mode {st.mode}, "
+                f"pivot {pivot}{spin}",
+                file=sys.stderr,
+                flush=True,
+            )
+
     n = 0
     try:
         client.connect(timeout=args.timeout)
+        show_state()
         while args.count is None or n < args.count:
             pose = client.recv(timeout=1.0)
+            show_state()
             if pose is None:
                 continue
             try:

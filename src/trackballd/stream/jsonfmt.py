@@ -53,6 +53,37 @@ def status_to_json(device: str, status: str, detail: str, t_ns: int) -> str:
     )
 
 
+def state_to_json(
+    target: int,
+    n_targets: int,
+    mode: str,
+    pivot: tuple[float, float, float] | None,
+    spin_rad_s: float,
+    animating: bool,
+    t_ns: int,
+) -> str:
+    """The daemon's navigation state as `tail --json` prints it when it changes (no newline):
+
+        {"event":"state","target":1,"n_targets":3,"mode":"turntable","pivot":null,
+         "spin_rad_s":0.0,"animating":false,"t_ns":...}
+
+    Pose readers skip these lines too (they have "event" and no "seq")."""
+    return json.dumps(
+        {
+            "event": "state",
+            "target": target,
+            "n_targets": n_targets,
+            "mode": mode,
+            "pivot": None if pivot is None else list(pivot),
+            "spin_rad_s": spin_rad_s,
+            "animating": animating,
+            "t_ns": t_ns,
+        },
+        separators=(",", ":"),
+        allow_nan=False,
+    )
+
+
 def _int(obj: dict[str, Any], key: str, lo: int | None = None) -> int:
     v = obj.get(key)
     if type(v) is not int:  # bool is an int subclass; reject it and floats alike
