@@ -16,17 +16,21 @@ SLOW_UNPLUG = (
 )
 
 
-def test_json_prints_every_status_change_between_poses(tmp_path) -> None:
-    d = start_daemon(tmp_path, SLOW_UNPLUG)
+def _tail(tmp_path, config: str, *args: str) -> subprocess.CompletedProcess[str]:
+    """`trackballd tail ARGS` against a real daemon started on `config`, then stopped."""
+    d = start_daemon(tmp_path, config)
     try:
-        r = subprocess.run(
-            [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket), "--json",
-             "--count", "25"],
+        return subprocess.run(
+            [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket), *args],
             capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
         )  # fmt: skip
     finally:
         d.proc.kill()
         d.proc.wait(10)
+
+
+def test_json_prints_every_status_change_between_poses(tmp_path) -> None:
+    r = _tail(tmp_path, SLOW_UNPLUG, "--json", "--count", "25")
     assert r.returncode == 0, r.stderr
     objs = [json.loads(line) for line in r.stdout.splitlines()]  # JSON Lines: every line
     statuses = [o["status"] for o in objs if o.get("event") == "status"]
@@ -39,16 +43,7 @@ def test_json_prints_every_status_change_between_poses(tmp_path) -> None:
 
 
 def test_human_output_shows_a_short_unplug_on_stderr(tmp_path) -> None:
-    d = start_daemon(tmp_path, SLOW_UNPLUG)
-    try:
-        r = subprocess.run(
-            [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket),
-             "--count", "25"],
-            capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
-        )  # fmt: skip
-    finally:
-        d.proc.kill()
-        d.proc.wait(10)
+    r = _tail(tmp_path, SLOW_UNPLUG, "--count", "25")
     assert r.returncode == 0, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("# sim: ")]
     kinds = [ln.split()[2] for ln in lines]
@@ -63,16 +58,7 @@ def test_json_prints_the_daemons_state_once_it_is_known(tmp_path) -> None:
         '[profiles.default]\nmode = "turntable"\n'
         '[[devices]]\nurl = "sim://circle?rate=50"\nid = "sim"\n'
     )
-    d = start_daemon(tmp_path, conf)
-    try:
-        r = subprocess.run(
-            [sys.executable, "-m", "trackballd", "tail", "--socket", str(d.socket), "--json",
-             "--count", "5"],
-            capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
-        )  # fmt: skip
-    finally:
-        d.proc.kill()
-        d.proc.wait(10)
+    r = _tail(tmp_path, conf, "--json", "--count", "5")
     assert r.returncode == 0, r.stderr
     objs = [json.loads(line) for line in r.stdout.splitlines()]
     states = [o for o in objs if o.get("event") == "state"]
