@@ -39,6 +39,7 @@ from ..controller.config import (
     Mode,
     PipelineConfig,
     SphereMapping,
+    TouchMode,
     Viewport,
 )
 from ..devices.urls import parse_device_url
@@ -241,6 +242,7 @@ class Profile(_Model):
     axis_map: AxisMap | None = None
     dominant_axis: bool | None = None
     max_dt_s: Annotated[float, Field(gt=0, le=10)] | None = None
+    touch: TouchMode | None = None
     buttons: ButtonsSection | None = None
 
     @field_validator("constraint_vector")

@@ -9,6 +9,7 @@ from .config import (
     Mode,
     PipelineConfig,
     SphereMapping,
+    TouchMode,
     Viewport,
 )
 from .manipulator import ACTIONS, Action, Manipulator, do_m_to_o_wrt_a, make_mixed_frame
@@ -40,6 +41,7 @@ __all__ = [
     "PoseBatch",
     "RelativeBatch",
     "SphereMapping",
+    "TouchMode",
     "Viewport",
     "arcball_quat",
     "constrain_to_axis",

@@ -16,9 +16,11 @@ from ..geometry import RigTForm
 
 Mode = Literal["arcball", "trackball", "rolling", "turntable"]
 SphereMapping = Literal["clamp", "hyperbolic"]
+TouchMode = Literal["absolute", "relative"]
 ConstraintAxis = Literal["none", "camera_x", "camera_y", "camera_z", "body_x", "body_y", "body_z"]
 
 MODES: tuple[Mode, ...] = ("arcball", "trackball", "rolling", "turntable")
+TOUCH_MODES: tuple[TouchMode, ...] = ("absolute", "relative")
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +97,9 @@ class MappingConfig:
     max_dt_s: float = 0.02  # 6-DOF: longest step integrated; also the first step after connect
     # a given world axis; wins over constraint_axis
     constraint_vector: tuple[float, float, float] | None = None
+    # multitouch surfaces: one finger's pad position is a point of the window ("absolute")
+    # or its motion moves a virtual cursor from the sphere's centre ("relative", gain x)
+    touch: TouchMode = "absolute"
 
 
 @dataclass(frozen=True, slots=True)

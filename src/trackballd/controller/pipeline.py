@@ -13,6 +13,9 @@ reproduces a live run). Per device kind (see docs/controller.md):
 - absolute (tablets, touch, a window's cursor): the logical range maps onto
   the window; a button or tip contact starts a drag at that point.
 - multi-axis (3D mice): rates, integrated over each reading's time step.
+- contacts (multitouch surfaces): one finger drags (the pad maps onto the window, or
+  moves a virtual cursor), two fingers pan, pinch-zoom and twist-roll, each pose
+  computed from its gesture's start (see "Touch gestures" in docs/controller.md).
 
 Button changes act before the motion of the same reading, except releases,
 which act after it (a report that carries a release also carries the last
@@ -28,6 +31,7 @@ from types import MappingProxyType
 
 from ..devices.readings import (
     AbsolutePosition,
+    Contacts,
     DeviceStatus,
     MultiAxis,
     Reading,
@@ -40,6 +44,7 @@ from ..geometry import Quat, RigTForm
 from .batch import PoseBatch, RelativeBatch, run_batch
 from .config import (
     MODES,
+    TOUCH_MODES,
     ButtonMap,
     ConstraintAxis,
     MappingConfig,
@@ -48,11 +53,20 @@ from .config import (
     Viewport,
 )
 from .inertia import WINDOW_NS, SnapAnimation, Spin, release_spin
-from .manipulator import Action, Manipulator, _Drag, _matrix
+from .manipulator import (
+    Action,
+    Manipulator,
+    _Drag,
+    _matrix,
+    do_m_to_o_wrt_a,
+    make_mixed_frame,
+    make_pivot_frame,
+)
 from .nav import VIEW_NAMES, about_point, nearest_axis_aligned, qconj, qmul, rotate, view_pose
 from .pose import EYE_TARGET, Pose
 from .sixdof import shape_axes
-from .sphere import sphere_point
+from .sphere import screen_to_eye_scale, sphere_point
+from .touch import TouchView, finger_points, two_finger
 
 _new = tuple.__new__
 _onew = object.__new__
@@ -100,6 +114,8 @@ def _check_mapping(m: MappingConfig, where: str) -> None:
 
     if m.mode not in MODES:
         raise bad("mode", f"must be one of {', '.join(MODES)}")
+    if m.touch not in TOUCH_MODES:
+        raise bad("touch", f"must be one of {', '.join(TOUCH_MODES)}")
     for key in ("gain", "wheel_step", "translation_speed", "rotation_speed"):
         if not math.isfinite(getattr(m, key)):
             raise bad(key, "must be a finite number")
@@ -121,6 +137,32 @@ def _check_mapping(m: MappingConfig, where: str) -> None:
             raise bad("constraint_vector", "must be a non-zero finite 3-vector")
 
 
+class _Touch:
+    """One touch gesture step: the same fingers down since it began (a change of fingers,
+    buttons, mode or target, or another device moving the target, starts the next)."""
+
+    __slots__ = ("depth", "drag", "eye0", "fx", "fy", "ids", "last", "mode", "p0", "pose0",
+                 "roll", "scale", "target")  # fmt: skip
+
+    ids: tuple[int, ...]
+    target: int
+    mode: Mode
+    # one finger: the manipulator's drag and the finger's window point at its anchor
+    drag: _Drag | None
+    fx: float
+    fy: float
+    # two fingers: their window points, the target's and the eye's pose at the start, the
+    # start depth of the target's origin (clamped to the near plane), its eye units per
+    # pixel, the last roll (unwrapped: a twist past half a turn goes on), the last pose set
+    p0: list[tuple[float, float]]
+    pose0: RigTForm
+    eye0: RigTForm
+    depth: float
+    scale: float
+    roll: float
+    last: RigTForm
+
+
 class _Dev:
     """Per-device state: its mapping's derived constants, buttons, virtual cursor, drag."""
 
@@ -133,6 +175,7 @@ class _Dev:
         "last_t",
         "last_xy",
         "mapping",
+        "mt",
         "nx",
         "ny",
         "ox",
@@ -145,6 +188,8 @@ class _Dev:
         "sx",
         "sy",
         "tick_t",
+        "touch",
+        "touch_undo",
         "ux",
         "uy",
         "wheel_step",
@@ -161,6 +206,12 @@ class _Dev:
         # a 6-DOF puck's last non-zero shaped reading: ticks integrate it while it is held
         self.hold: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
         self.tick_t = False  # last_t came from a tick, not from this device
+        self.touch: _Touch | None = None
+        # the (target, pose) when the first finger went down: one undo step per touch
+        self.touch_undo: tuple[int, RigTForm] | None = None
+        # it sent Contacts: its single-touch AbsolutePosition (the kernel's emulation of
+        # the first finger, sent beside the slots) is ignored
+        self.mt = False
         self.clear_cursor()
         self.configure(mapping)
 
@@ -327,6 +378,8 @@ class Pipeline:
         self._m.end_drag()
         for dev in self._devs.values():
             dev.drag = None
+            dev.touch = None
+            dev.touch_undo = None
         self._spin = None
         self._anim = None
 
@@ -532,6 +585,11 @@ class Pipeline:
             stack.append(d.start)
             del stack[: -self._config.history]
             self._redo.pop(d.target, None)
+        self._release_spin(d)
+
+    def _release_spin(self, d: _Drag) -> None:
+        """With inertia, a rotation drag let go spins on at its release velocity."""
+        man = self._m
         trk = d.trk
         if trk is None:
             return
@@ -552,7 +610,9 @@ class Pipeline:
         return self._step_constrained
 
     # ----- feed ----------------------------------------------------------
-    def _check_kind(self, reading: RelativeMotion | AbsolutePosition | MultiAxis) -> None:
+    def _check_kind(
+        self, reading: RelativeMotion | AbsolutePosition | MultiAxis | Contacts
+    ) -> None:
         """A device id whose readings change kind (touchpads send relative and absolute
         reports under one id) starts afresh: its drag ends where it is, no jump."""
         # The device is made here if new, so its first reading sets its kind: a drag
@@ -568,6 +628,8 @@ class Pipeline:
             dev.buttons = 0
             dev.last_t = None
             dev.last_xy = None
+            dev.touch = None
+            dev.touch_undo = None
             dev.clear_cursor()
         dev.kind = reading.kind
 
@@ -608,7 +670,14 @@ class Pipeline:
                     return [p]
             self._check_kind(reading)
             return self._relative(reading)
+        if isinstance(reading, Contacts):
+            self._check_kind(reading)
+            return self._contacts(reading)
         if isinstance(reading, AbsolutePosition):
+            dev = self._devs.get(reading.device_id)
+            if dev is not None and dev.mt:
+                self._last_t = reading.t_ns
+                return []  # the first finger again, beside its Contacts
             self._check_kind(reading)
             return self._absolute(reading)
         if isinstance(reading, MultiAxis):
@@ -623,7 +692,7 @@ class Pipeline:
             return self._relative(reading)
         raise TypeError(
             f"feed() takes a Reading (RelativeMotion, AbsolutePosition, MultiAxis, "
-            f"DeviceStatus, Tick), got {type(reading).__name__}"
+            f"Contacts, DeviceStatus, Tick), got {type(reading).__name__}"
         )
 
     def _relative(self, rd: RelativeMotion) -> list[Pose]:
@@ -930,6 +999,188 @@ class Pipeline:
                 dev.drag = None
         return self._emit(moved, rd.t_ns, rd.device_id)
 
+    # ----- touch ----------------------------------------------------------
+    def _touch_view(self, target: int) -> TouchView:
+        man = self._m
+        vp = man.viewport
+        return TouchView(vp.width, vp.height, man._center(target), man.sphere_radius_px,
+                         fovy_deg=vp.fovy_deg)  # fmt: skip
+
+    def _contacts(self, rd: Contacts) -> list[Pose]:
+        """A multitouch surface: one finger drags, two pan / pinch / twist (docs/controller.md,
+        "Touch gestures"). Buttons act as any device's; a change of fingers ends the gesture
+        step where it is and the next starts from there, so nothing jumps."""
+        self._last_t = rd.t_ns
+        dev = self._device(rd.device_id)
+        dev.mt = True
+        moved: list[int] = []
+        b = rd.buttons
+        if b != dev.buttons:
+            presses = b & ~dev.buttons
+            dev.buttons = b
+            if presses:
+                self._press_actions(dev, presses, moved)  # may drop the gesture (reset, ...)
+        ids = tuple(sorted(c.tracking_id for c in rd.contacts))
+        n = len(ids)
+        usable = n in (1, 2) and len(set(ids)) == n  # three or more fingers: nothing
+        tc = dev.touch
+        if tc is not None and not (usable and self._touch_live(dev, tc, ids)):
+            self._touch_stop(dev, tc, spin=n == 0)
+            tc = None
+        if usable:
+            if tc is None:
+                dev.touch = self._touch_begin(dev, rd, ids)
+            else:
+                self._touch_move(dev, tc, rd, moved)
+        elif n == 0 and dev.touch_undo is not None:
+            target, pose = dev.touch_undo
+            dev.touch_undo = None
+            if self._m.pose(target) != pose:
+                self._push_undo(target, pose)
+        return self._emit(moved, rd.t_ns, rd.device_id)
+
+    def _touch_live(self, dev: _Dev, tc: _Touch, ids: tuple[int, ...]) -> bool:
+        """Whether the gesture step `tc` goes on with fingers `ids`."""
+        man = self._m
+        m = dev.mapping
+        if tc.ids != ids or tc.target != man.target or tc.mode != m.mode:
+            return False
+        d = tc.drag
+        if d is not None:
+            action = drag_action(m.buttons, dev.buttons, True)
+            constraint = self._constraint(dev, dev.buttons) if action == "rotate" else None
+            return (
+                d is dev.drag and d is man._drag and d.action == action
+                and d.constraint == constraint
+            )  # fmt: skip
+        # equal, not identical: the batch path may store an equal pose (replays agree)
+        return man.pose(tc.target) == tc.last
+
+    def _touch_stop(self, dev: _Dev, tc: _Touch, *, spin: bool) -> None:
+        """End a gesture step where it is; the last finger lifted off a rotation drag may
+        spin on (inertia)."""
+        d = tc.drag
+        man = self._m
+        if d is not None:
+            if d is dev.drag and d is man._drag:
+                if spin:
+                    self._release_spin(d)
+                man.end_drag()
+            dev.drag = None
+        dev.touch = None
+
+    def _touch_begin(self, dev: _Dev, rd: Contacts, ids: tuple[int, ...]) -> _Touch:
+        man = self._m
+        m = dev.mapping
+        target = man.target
+        if dev.touch_undo is None:
+            dev.touch_undo = (target, man.pose(target))
+        tc = _Touch()
+        tc.ids = ids
+        tc.target = target
+        tc.mode = m.mode
+        tc.drag = None
+        view = self._touch_view(target)
+        pts = finger_points(rd, ids, view)
+        man.end_drag()  # one motion at a time: another device's drag restarts from here
+        if len(ids) == 1:
+            held = dev.buttons
+            action = drag_action(m.buttons, held, True)  # a finger alone rotates
+            assert action is not None
+            constraint = self._constraint(dev, held) if action == "rotate" else None
+            cx, cy = view.center
+            x, y = pts[0]
+            ox, oy = (x - cx, y - cy) if m.touch == "absolute" else (0.0, 0.0)
+            d = man._begin(action, m.mode, constraint, cx, cy, ox, oy)
+            self._began(d)
+            dev.clear_cursor()
+            dev.ox, dev.oy = ox, oy
+            dev.drag = tc.drag = d
+            dev.step = None
+            tc.fx, tc.fy = x, y
+            dev.last_xy = (x, y)
+            return tc
+        self._spin = None
+        self._anim = None
+        tc.p0 = pts
+        tc.pose0 = tc.last = man.pose(target)
+        tc.eye0 = man.eye
+        # the depth eye_scale takes: the target's origin (the eye's: the world origin)
+        ref = (0.0, 0.0, 0.0) if target == EYE_TARGET else tc.pose0.t
+        vp = man.viewport
+        tc.depth = min(man.eye.inv().apply_point(ref)[2], -vp.z_near)
+        tc.scale = screen_to_eye_scale(tc.depth, vp.fovy_deg, vp.height)
+        tc.roll = 0.0
+        return tc
+
+    def _touch_move(self, dev: _Dev, tc: _Touch, rd: Contacts, moved: list[int]) -> None:
+        man = self._m
+        vp = man.viewport
+        view = TouchView(vp.width, vp.height, (0.0, 0.0), 1.0)  # finger_points needs the size
+        pts = finger_points(rd, tc.ids, view)
+        d = tc.drag
+        if d is not None:
+            x, y = pts[0]
+            if dev.last_xy == (x, y):
+                return
+            dev.last_xy = (x, y)
+            m = dev.mapping
+            if m.touch == "absolute":
+                ox, oy = x - d.cx, y - d.cy
+            else:
+                # a virtual cursor: offset at the anchor + the finger's motion since then,
+                # re-anchored at the rim as a mouse's (the pose never jumps)
+                k = m.gain
+                ox = dev.ux + k * (x - tc.fx)
+                oy = dev.uy + k * (y - tc.fy)
+                if (
+                    d.action == "rotate"
+                    and d.mode in ("arcball", "trackball")
+                    and ox * ox + oy * oy > d.r2
+                ):
+                    ox, oy = self._reanchor(dev, d, dev.ox, dev.oy, ox, oy)
+                    tc.fx, tc.fy = x, y
+                dev.ox, dev.oy = ox, oy
+            rbt = man._move_offset(d, ox, oy)
+            if d.trk is not None:
+                d.trk.append((rd.t_ns, rbt, d.psi, d.theta))
+                if len(d.trk) > 1024:
+                    _prune(d.trk, rd.t_ns)
+            if d.target not in moved:
+                moved.append(d.target)
+            return
+        tf = two_finger(tc.p0, pts)
+        if tf is None:
+            return  # the fingers on one point: the pose stays where it was
+        (px, py), k, roll = tf
+        roll += 2.0 * math.pi * round((tc.roll - roll) / (2.0 * math.pi))
+        tc.roll = roll
+        if tc.mode == "turntable":
+            roll = 0.0  # turntable keeps the up axis up: no roll
+        # pinch: the target's depth divided by the ratio (it looks k times bigger), never
+        # nearer than the near plane; pan: the centroid's pixels at the start depth
+        z0 = tc.depth
+        z1 = min(z0 / k, -vp.z_near)
+        s = tc.scale
+        h = 0.5 * roll
+        mot = RigTForm((px * s, py * s, z1 - z0), Quat(math.cos(h), 0.0, 0.0, math.sin(h)))
+        target = tc.target
+        pose0 = tc.pose0
+        pv = man.pivot
+        if pv is not None:
+            mm = mot.inv() if target == EYE_TARGET else mot
+            new = do_m_to_o_wrt_a(mm, pose0, make_pivot_frame(pv, tc.eye0))
+        elif target == EYE_TARGET:
+            new = do_m_to_o_wrt_a(mot.inv(), pose0, pose0)
+        else:
+            new = do_m_to_o_wrt_a(mot, pose0, make_mixed_frame(pose0, tc.eye0))
+        if man._drag is not None:
+            man.end_drag()  # another device's drag starts again from the new pose
+        man._set_pose(target, new)
+        tc.last = new
+        if target not in moved:
+            moved.append(target)
+
     def _multiaxis(self, rd: MultiAxis) -> list[Pose]:
         self._last_t = rd.t_ns
         dev = self._device(rd.device_id)
@@ -1039,6 +1290,8 @@ class Pipeline:
             dev.last_t = None
             dev.last_xy = None
             dev.hold = None
+            dev.touch = None
+            dev.touch_undo = None
             dev.clear_cursor()
         return []
 

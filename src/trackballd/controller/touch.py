@@ -1,5 +1,8 @@
-"""Touch gestures: two consecutive `Contacts` of a multitouch surface -> what they ask of
-the manipulated object (pure; the pipeline does not apply them yet).
+"""Touch gestures: two `Contacts` of a multitouch surface -> what going from one to the
+other asks of the manipulated object (pure). The pipeline (controller/pipeline.py) calls
+`finger_points` and `two_finger` with a gesture's first `Contacts` and the current one, so
+every pose of a gesture is computed from its start (docs/controller.md, "Touch gestures");
+its one-finger drags are the manipulator's own drags.
 
 The surface maps onto the viewport: (u, v) in [0, 1] of the pad -> window pixels
 x = u (width - 1), y = (1 - v) (height - 1) (window y is up, the pad's v is down), so the
@@ -21,6 +24,7 @@ geometry is the mouse's (controller/sphere.py, the seed's window coordinates).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ..devices.readings import Contacts
@@ -65,9 +69,28 @@ def window_point(u: float, v: float, view: TouchView) -> tuple[float, float]:
     return (u * (view.width - 1), (1.0 - v) * (view.height - 1))
 
 
-def _points(c: Contacts, ids: list[int], view: TouchView) -> list[tuple[float, float]]:
+def finger_points(c: Contacts, ids: Sequence[int], view: TouchView) -> list[tuple[float, float]]:
+    """The window pixels of the contacts with tracking ids `ids`, in that order."""
     by_id = dict(zip((k.tracking_id for k in c.contacts), c.normalized(), strict=True))
     return [window_point(*by_id[i], view) for i in ids]
+
+
+def two_finger(
+    p0: Sequence[tuple[float, float]], p1: Sequence[tuple[float, float]]
+) -> tuple[tuple[float, float], float, float] | None:
+    """Two fingers from window points `p0` to `p1`: (the centroid's motion in pixels, the
+    ratio of the distances between them, the turn of the line between them in radians,
+    in (-pi, pi], counter-clockwise on the screen positive). None when the two fingers sit
+    on one point in either (no line between them)."""
+    (ax0, ay0), (bx0, by0) = p0
+    (ax1, ay1), (bx1, by1) = p1
+    dx0, dy0, dx1, dy1 = bx0 - ax0, by0 - ay0, bx1 - ax1, by1 - ay1
+    r0, r1 = math.hypot(dx0, dy0), math.hypot(dx1, dy1)
+    if r0 == 0.0 or r1 == 0.0:
+        return None
+    pan = (0.5 * (ax1 + bx1 - ax0 - bx0), 0.5 * (ay1 + by1 - ay0 - by0))
+    roll = math.atan2(dx0 * dy1 - dy0 * dx1, dx0 * dx1 + dy0 * dy1)
+    return pan, r1 / r0, roll
 
 
 def gesture(
@@ -79,7 +102,7 @@ def gesture(
     if len(a) != len(b) or sorted(a) != sorted(b) or len(a) not in (1, 2):
         return TouchGesture(fingers=len(b))
     ids = sorted(a)
-    p0, p1 = _points(prev, ids, view), _points(cur, ids, view)
+    p0, p1 = finger_points(prev, ids, view), finger_points(cur, ids, view)
     if len(ids) == 1:
         (x0, y0), (x1, y1) = p0[0], p1[0]
         cx, cy = view.center
@@ -88,17 +111,12 @@ def gesture(
         v1 = screen_to_sphere(x0, y0, view.center, view.radius, view.mapping)
         v2 = screen_to_sphere(x1, y1, view.center, view.radius, view.mapping)
         return TouchGesture(rotation=arcball_quat(v1, v2), fingers=1)
-    (ax0, ay0), (bx0, by0) = p0
-    (ax1, ay1), (bx1, by1) = p1
-    dx0, dy0, dx1, dy1 = bx0 - ax0, by0 - ay0, bx1 - ax1, by1 - ay1
-    r0, r1 = math.hypot(dx0, dy0), math.hypot(dx1, dy1)
-    if r0 == 0.0 or r1 == 0.0:
+    tf = two_finger(p0, p1)
+    if tf is None:
         return TouchGesture(fingers=2)  # two contacts on one point: no line between them
+    (pan_x, pan_y), zoom, roll = tf
     s = screen_to_eye_scale(view.depth, view.fovy_deg, view.height)
-    pan_x = 0.5 * (ax1 + bx1 - ax0 - bx0)
-    pan_y = 0.5 * (ay1 + by1 - ay0 - by0)
-    roll = math.atan2(dx0 * dy1 - dy0 * dx1, dx0 * dx1 + dy0 * dy1)
-    return TouchGesture(translation=(pan_x * s, pan_y * s, 0.0), zoom=r1 / r0, roll=roll, fingers=2)
+    return TouchGesture(translation=(pan_x * s, pan_y * s, 0.0), zoom=zoom, roll=roll, fingers=2)
 
 
-__all__ = ["TouchGesture", "TouchView", "gesture", "window_point"]
+__all__ = ["TouchGesture", "TouchView", "finger_points", "gesture", "two_finger", "window_point"]
