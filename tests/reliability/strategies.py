@@ -203,7 +203,7 @@ _HOSTILE = st.one_of(
 def valid_record(draw: st.DrawFn) -> dict:
     i = st.integers(-(2**15), 2**15)
     t = draw(st.integers(0, 2**62))
-    k = draw(st.sampled_from(["rel", "abs", "6dof", "status", "ctl", "pose"]))
+    k = draw(st.sampled_from(["rel", "abs", "6dof", "touch", "status", "ctl", "pose"]))
     base = {
         "k": k,
         "t": t,
@@ -225,6 +225,14 @@ def valid_record(draw: st.DrawFn) -> dict:
         }  # fmt: skip
     elif k == "6dof":
         base |= {"v": draw(st.lists(st.integers(-400, 400), min_size=6, max_size=6)), "b": 0}
+    elif k == "touch":
+        # fingers as the decoders give them; repeated tracking ids and coordinates outside
+        # the range included (the pipeline must take them too)
+        contact = st.tuples(st.integers(0, 9), st.integers(-1, 12), i, i, st.floats(0, 1)).map(list)
+        base |= {
+            "c": draw(st.lists(contact, max_size=4)), "x0": 0, "x1": draw(st.integers(-1, 4096)),
+            "y0": 0, "y1": draw(st.integers(-1, 4096)), "b": draw(st.integers(0, 7)),
+        }  # fmt: skip
     elif k == "status":
         base |= {"status": draw(st.sampled_from(["connected", "stale", "lost"])), "detail": "x"}
     elif k == "ctl":
@@ -263,7 +271,7 @@ def hostile_record(draw: st.DrawFn) -> str:
         elif what == 1 and keys:
             rec[draw(st.sampled_from(keys))] = draw(_HOSTILE)
         else:
-            rec[draw(st.sampled_from(["k", "n", "z", "v", "q", "zz"]))] = draw(_HOSTILE)
+            rec[draw(st.sampled_from(["k", "n", "z", "v", "q", "c", "zz"]))] = draw(_HOSTILE)
     return json.dumps(rec, allow_nan=True)
 
 

@@ -30,6 +30,7 @@ from trackballd.devices.hid.decoder import HidDecoder
 from trackballd.devices.hid.descriptor import ReportDescriptor
 from trackballd.devices.readings import (
     AbsolutePosition,
+    Contacts,
     DeviceStatus,
     MultiAxis,
     RelativeMotion,
@@ -313,7 +314,7 @@ def test_serial_garbage_is_counted_exactly(tier: str, protocol: str) -> None:
 def _replay_into_pipeline(records) -> None:
     pipelines = Pipelines()
     for _line, rec in records:
-        if isinstance(rec, (RelativeMotion, AbsolutePosition, MultiAxis, DeviceStatus)):
+        if isinstance(rec, (RelativeMotion, AbsolutePosition, MultiAxis, Contacts, DeviceStatus)):
             pipelines.feed(rec)
         elif isinstance(rec, ControlRecord):
             pipelines.control(rec)

@@ -28,7 +28,7 @@ from ..config import Config, DeviceEntry, OpentrackOutput, SpnavOutput, diff_dev
 from ..controller import EYE_TARGET, Pipeline, Pose
 from ..devices.base import ReconnectingSource
 from ..devices.formats.logfile import ControlRecord, LogWriter
-from ..devices.readings import DeviceStatus, Reading, RelativeMotion, Status, Tick
+from ..devices.readings import Contacts, DeviceStatus, Reading, RelativeMotion, Status, Tick
 from ..devices.urls import open_url
 from ..errors import ConfigError, RecordingError, TrackballdError
 from ..geometry import RigTForm
@@ -92,8 +92,9 @@ class DeviceStats:
     last_t_ns: int = 0
     status: str = "starting"
     stale: bool = False
-    # The newest motion reading was relative: a mouse or trackball at rest sends nothing,
-    # so silence means idle, not stale.
+    # The newest motion reading was relative (or a touchpad's contacts): a mouse or
+    # trackball at rest sends nothing, nor does a touchpad nobody touches, so silence
+    # means idle, not stale.
     relative: bool = False
 
 
@@ -570,10 +571,11 @@ class Daemon:
             st.last_t_ns = time.monotonic_ns()
             last = batch[-1]
             if not isinstance(last, DeviceStatus):
-                st.relative = isinstance(last, RelativeMotion)
+                # a touchpad with no finger on it sends nothing either
+                st.relative = isinstance(last, RelativeMotion | Contacts)
             elif last.status is Status.CONNECTED:  # idle from the start if it is a mouse
                 dev = runner.source.device
-                st.relative = dev is not None and dev.info.kind == "relative"
+                st.relative = dev is not None and dev.info.kind in ("relative", "contacts")
             if st.stale:
                 st.stale = False
                 if server is not None:

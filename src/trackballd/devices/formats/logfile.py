@@ -14,6 +14,8 @@ Every other line is one record, its kind in "k":
     {"k": "rel", "t": t_ns, "s": seq, "d": device, "dx", "dy", "w": wheel, "hw": hwheel, "b"}
     {"k": "abs", "t", "s", "d", "x", "y", "x0", "x1", "y0", "y1", "p": pressure, "touch": bool, "b"}
     {"k": "6dof", "t", "s", "d", "v": [tx, ty, tz, rx, ry, rz], "b"}
+    {"k": "touch", "t", "s", "d", "c": [[slot, tracking_id, x, y, pressure], ...],
+                   "x0", "x1", "y0", "y1", "b"}   (a multitouch surface's fingers)
     {"k": "status", "t", "s", "d", "status": "connected" | "stale" | "lost", "detail": str}
     {"k": "tick", "t", "s"}   (the daemon's clock while something moves on its own)
     {"k": "ctl", "t", "op": "reset" | "target" | "mode" | "viewport" | "eye" | "config"
@@ -60,6 +62,8 @@ from numpy.typing import NDArray
 from ...errors import LogFormatError, RecordingError
 from ..readings import (
     AbsolutePosition,
+    Contact,
+    Contacts,
     DeviceStatus,
     MultiAxis,
     Reading,
@@ -193,7 +197,8 @@ Record = Reading | ControlRecord | PoseRecord
 Block = RelBlock | PoseBlock
 
 CONTROL_OPS = ("reset", "target", "mode", "viewport", "eye", "config", "nav")
-RECORD_KINDS = ("rel", "abs", "6dof", "status", "tick", "ctl", "pose", "rels", "poses")
+RECORD_KINDS = ("rel", "abs", "6dof", "touch", "status", "tick", "ctl", "pose", "rels", "poses")
+MAX_CONTACTS = 64  # fingers in one `touch` record (a PTP reports at most 10, evdev ~16 slots)
 
 
 def header_line(meta: dict[str, Any] | None = None, created_ns: int | None = None) -> str:
@@ -252,6 +257,19 @@ def encode(rec: Record) -> str:
             "s": rec.seq,
             "d": rec.device_id,
             "v": [rec.tx, rec.ty, rec.tz, rec.rx, rec.ry, rec.rz],
+            "b": rec.buttons,
+        }
+    elif isinstance(rec, Contacts):
+        d = {
+            "k": "touch",
+            "t": rec.t_ns,
+            "s": rec.seq,
+            "d": rec.device_id,
+            "c": [[c.slot, c.tracking_id, c.x, c.y, c.pressure] for c in rec.contacts],
+            "x0": rec.x_min,
+            "x1": rec.x_max,
+            "y0": rec.y_min,
+            "y1": rec.y_max,
             "b": rec.buttons,
         }
     elif isinstance(rec, DeviceStatus):
@@ -395,6 +413,25 @@ def _floats(d: dict[str, Any], key: str, n: int) -> tuple[float, ...]:
     return tuple(float(c) for c in v)
 
 
+def _contacts(v: object) -> tuple[Contact, ...]:
+    if not isinstance(v, list) or len(v) > MAX_CONTACTS:
+        raise ValueError(f"field 'c' must be a list of at most {MAX_CONTACTS} contacts")
+    out = []
+    for i, c in enumerate(v):
+        if (
+            not isinstance(c, list)
+            or len(c) != 5
+            or any(type(n) is not int for n in c[:4])
+            or type(c[4]) not in (int, float)
+        ):
+            raise ValueError(
+                f"contact {i} must be [slot, tracking_id, x, y, pressure] "
+                f"(four integers and a number), got {c!r}"
+            )
+        out.append(Contact(c[0], c[1], c[2], c[3], float(c[4])))
+    return tuple(out)
+
+
 def _check_control(op: str, args: dict[str, Any]) -> None:
     """The argument types each op needs, so a bad control line is named at read time."""
     if op == "target":
@@ -490,6 +527,18 @@ def decode_line(line: str) -> Record | Block:
             ry,
             rz,
             buttons=_int(d, "b", 0),
+            t_ns=_int(d, "t"),
+            seq=_int(d, "s", 0),
+            device_id=_str(d, "d", ""),
+        )
+    if k == "touch":
+        return Contacts(
+            _contacts(d.get("c")),
+            _int(d, "x0"),
+            _int(d, "x1"),
+            _int(d, "y0"),
+            _int(d, "y1"),
+            _int(d, "b", 0),
             t_ns=_int(d, "t"),
             seq=_int(d, "s", 0),
             device_id=_str(d, "d", ""),
