@@ -1,6 +1,7 @@
 """The JSON Lines log: round trips bit for bit, bad lines named, flush policy honoured."""
 
 import contextlib
+import json
 import math
 import os
 import threading
@@ -23,6 +24,8 @@ from trackballd.devices.formats.logfile import (
 )
 from trackballd.devices.readings import (
     AbsolutePosition,
+    Contact,
+    Contacts,
     DeviceStatus,
     MultiAxis,
     RelativeMotion,
@@ -66,6 +69,20 @@ readings = st.one_of(
         MultiAxis,
         ints,
         ints,
+        ints,
+        ints,
+        ints,
+        ints,
+        st.integers(0, 0xFFFF),
+        t_ns=t_ns,
+        seq=ints,
+        device_id=dev,
+    ),
+    st.builds(
+        Contacts,
+        st.lists(st.builds(Contact, st.integers(0, 15), ints, ints, ints, finite), max_size=5).map(
+            tuple
+        ),
         ints,
         ints,
         ints,
@@ -155,6 +172,60 @@ def test_skip_bad_counts_and_replays_the_rest(tmp_path) -> None:
     assert [r.dx for r in got] == [0, 2, 3]
     assert [n for n, _ in stats.skipped] == [3, 6]
     assert "truncated" in stats.skipped[1][1]
+
+
+def _touch(i: int) -> Contacts:
+    cs = (Contact(0, 7, 100 + i, 200, 0.5), Contact(1, 8, 300, 400 - i, 0.25))
+    return Contacts(cs, 0, 1000, -5, 900, 1, t_ns=i * 1000, seq=i, device_id="pad")
+
+
+def test_touch_line_is_readable_json() -> None:
+    line = encode(_touch(3))
+    assert json.loads(line) == {
+        "k": "touch", "t": 3000, "s": 3, "d": "pad",
+        "c": [[0, 7, 103, 200, 0.5], [1, 8, 300, 397, 0.25]],
+        "x0": 0, "x1": 1000, "y0": -5, "y1": 900, "b": 1,
+    }  # fmt: skip
+    assert decode(line) == _touch(3)
+    assert decode('{"k":"touch","t":1,"c":[],"x0":0,"x1":9,"y0":0,"y1":9}') == Contacts(
+        (), 0, 9, 0, 9, t_ns=1
+    )
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("c", [[0, 7, 1, 2]], "contact 0 must be"),
+        ("c", [[0, 7, 1.5, 2, 0.0]], "contact 0 must be"),
+        ("c", [[0, 7, 1, 2, 0.0], "x"], "contact 1 must be"),
+        ("c", {"0": 1}, "field 'c' must be a list"),
+        ("c", [[0, 1, 2, 3, 0.0]] * 65, "at most 64"),
+        ("x1", "9", "field 'x1' must be an integer"),
+        ("t", None, "field 't' must be an integer"),
+    ],
+)
+def test_bad_touch_fields_are_named(field: str, value: object, message: str) -> None:
+    d = json.loads(encode(_touch(1)))
+    d[field] = value
+    with pytest.raises(ValueError, match=message):
+        decode(json.dumps(d))
+
+
+def test_truncated_touch_line_names_the_line_or_is_skipped(tmp_path) -> None:
+    lines = [header_line()] + [encode(_touch(i)) for i in range(4)]
+    lines[2] = lines[2][: len(lines[2]) // 2] + "\n"  # cut mid-contact
+    path = _write(tmp_path, lines)
+    with open(path) as f:
+        _, recs = iter_log(f, path)
+        with pytest.raises(LogFormatError) as e:
+            list(recs)
+    assert e.value.line == 3 and path in str(e.value)
+    stats = LogReadStats()
+    with open(path) as f:
+        _, recs = iter_log(f, path, skip_bad=True, stats=stats)
+        got = [r for _, r in recs]
+    assert got == [_touch(0), _touch(2), _touch(3)]
+    assert [n for n, _ in stats.skipped] == [3]
 
 
 def test_unknown_version_is_rejected(tmp_path) -> None:
