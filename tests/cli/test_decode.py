@@ -28,3 +28,18 @@ def test_other_recordings_point_to_replay(cli, tmp_path) -> None:
         r = cli("decode", str(path))
         assert r.returncode == 2, r.stderr
         assert what in r.stderr and f"'trackballd replay {path}'" in r.stderr
+
+
+def test_contacts_print_as_json() -> None:
+    """A touchpad's `Contacts` (the hidraw decoder's precision-touchpad frames) print as one
+    JSON object per frame, every finger in it, not a traceback."""
+    import json
+
+    from trackballd.cli.hid_cmds import reading_json
+    from trackballd.devices.readings import Contact, Contacts
+
+    r = Contacts((Contact(0, 3, 10, 20, 0.5), Contact(1, 4, 30, 40)), 0, 1224, 0, 804, 1, t_ns=7)
+    obj = json.loads(json.dumps(reading_json(r)))
+    assert obj["kind"] == "contacts" and obj["t_ns"] == 7 and obj["buttons"] == 1
+    assert [(c["id"], c["x"], c["y"]) for c in obj["contacts"]] == [(3, 10, 20), (4, 30, 40)]
+    assert (obj["x_max"], obj["y_max"]) == (1224, 804)

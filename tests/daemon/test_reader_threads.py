@@ -8,7 +8,7 @@ import threading
 from trackballd.config import Config, DeviceEntry
 from trackballd.daemon.service import DAEMON_SIGNALS, Daemon, _Runner
 from trackballd.devices.base import ReconnectingSource
-from trackballd.devices.readings import AbsolutePosition, RelativeMotion
+from trackballd.devices.readings import AbsolutePosition, Contact, Contacts, RelativeMotion
 
 NS = 1_000_000_000
 
@@ -55,3 +55,11 @@ def test_a_relative_device_at_rest_is_idle_not_stale() -> None:
     assert _silent_after("sim://circle?kind=absolute", pos)
     # A replay's silence is its end, whatever it replays.
     assert _silent_after("replay:///tmp/x.jsonl", RelativeMotion(dx=1, device_id="dev"))
+
+
+def test_a_touchpad_nobody_touches_is_idle_not_stale() -> None:
+    # an evdev touchpad sends a frame when a finger lifts, then nothing until the next touch
+    lifted = Contacts((), 0, 1000, 0, 1000, device_id="dev")
+    assert not _silent_after("sim://circle", lifted)
+    held = Contacts((Contact(0, 5, 10, 10),), 0, 1000, 0, 1000, device_id="dev")
+    assert not _silent_after("sim://circle", held)
