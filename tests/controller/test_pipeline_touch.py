@@ -593,4 +593,4 @@ def test_record_and_replay_with_contacts_is_bit_for_bit(tmp_path, seed) -> None:
         assert compare_poses(cols, recorded_poses(log))[0] == 0, engine
         if engine == "auto":
             assert st.batched > 0  # the mouse's runs went through the batch path
-    assert main(["-q", "replay", str(log), "--check"]) == 0
+    assert main(["-q", "replay", str(log), "--check", "--speed", "max"]) == 0
