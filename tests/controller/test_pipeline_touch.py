@@ -262,6 +262,51 @@ def test_two_finger_closed_path_returns_exactly(target) -> None:
     assert back.rbt.t == pytest.approx(start.t, abs=1e-12)
 
 
+@given(centre, offset, offset, offset, targets)
+@settings(max_examples=80)
+def test_zoom_to_cursor_keeps_the_point_under_the_fingers_through_it_all(
+    c, d, move_a, move_b, target
+) -> None:
+    """With zoom_to_cursor, pan + pinch + twist at once act about the point under the
+    fingers: the point (of the object; of the world for the eye) at the target's depth under
+    the start centroid is under the centroid now, 1e-9 px, whatever the fingers did."""
+    assume(math.hypot(*d) > 300)
+    vp = Viewport(width=800, height=500)
+    pl = Pipeline(config(vp, target=target, zoom_to_cursor=True))
+    pad = Pad(pl)
+    eye0 = pl.poses()[EYE_TARGET]
+    start = pl.poses()[target]
+    a0 = (c[0] - d[0], c[1] - d[1])
+    b0 = (c[0] + d[0], c[1] + d[1])
+    a1 = (a0[0] + move_a[0], a0[1] + move_a[1])
+    b1 = (b0[0] + move_b[0], b0[1] + move_b[1])
+    assume(math.dist(a1, b1) > 300)
+    c0 = (window(vp, *a0) + window(vp, *b0)) / 2
+    c1 = (window(vp, *a1) + window(vp, *b1)) / 2
+    under = unproject(vp, eye0, c0, depth_of(pl, target))
+    local = np.array(start.inv().apply_point(tuple(under)))
+    pad.touch({4: a0, 5: b0})
+    pad.touch({4: a1, 5: b1})
+    eye1 = pl.poses()[EYE_TARGET]
+    now = under if target == EYE_TARGET else np.array(pl.poses()[target].apply_point(tuple(local)))
+    assert np.abs(project(vp, eye1, now) - c1).max() < 1e-9
+    # and the pinch and the twist are the fingers' (scipy: the turn about the view axis)
+    w0, w1 = window(vp, *b0) - window(vp, *a0), window(vp, *b1) - window(vp, *a1)
+    k = np.linalg.norm(w1) / np.linalg.norm(w0)
+    theta = math.atan2(w0[0] * w1[1] - w0[1] * w1[0], float(w0 @ w1))
+    if target == EYE_TARGET:
+        turn = rot(start.r).inv() * rot(pl.poses()[EYE_TARGET].r)
+        assert (turn * Rotation.from_rotvec([0, 0, -theta]).inv()).magnitude() < 1e-12
+        z1 = pl.poses()[EYE_TARGET].inv().apply_point(tuple(under))[2]
+    else:
+        axis = rot(eye0.r).apply([0, 0, 1])
+        turn = rot(pl.poses()[target].r) * rot(start.r).inv()
+        assert (turn * Rotation.from_rotvec(theta * axis).inv()).magnitude() < 1e-12
+        z1 = eye1.inv().apply_point(tuple(now))[2]
+    z_start = eye0.inv().apply_point(tuple(under))[2]
+    assert z_start < 0 and z1 == pytest.approx(z_start / k, rel=1e-9)
+
+
 def test_pinch_stops_at_the_near_plane() -> None:
     pl = Pipeline(config())
     pad = Pad(pl)

@@ -141,8 +141,8 @@ class _Touch:
     """One touch gesture step: the same fingers down since it began (a change of fingers,
     buttons, mode or target, or another device moving the target, starts the next)."""
 
-    __slots__ = ("depth", "drag", "eye0", "fx", "fy", "ids", "last", "mode", "p0", "pose0",
-                 "roll", "scale", "target")  # fmt: skip
+    __slots__ = ("depth", "drag", "eye0", "fx", "fy", "ids", "last", "mode", "origin", "p0",
+                 "pose0", "ray", "roll", "target")  # fmt: skip
 
     ids: tuple[int, ...]
     target: int
@@ -152,15 +152,18 @@ class _Touch:
     fx: float
     fy: float
     # two fingers: their window points, the target's and the eye's pose at the start, the
-    # start depth of the target's origin (clamped to the near plane), its eye units per
-    # pixel, the last roll (unwrapped: a twist past half a turn goes on), the last pose set
+    # start depth of the target's origin (clamped to the near plane), the last roll
+    # (unwrapped: a twist past half a turn goes on), the last pose set; with
+    # zoom_to_cursor the ray (rx, ry, -1) through the start centroid and the target's
+    # origin in the eye frame at the start
     p0: list[tuple[float, float]]
     pose0: RigTForm
     eye0: RigTForm
     depth: float
-    scale: float
     roll: float
     last: RigTForm
+    ray: tuple[float, float] | None
+    origin: tuple[float, float, float]
 
 
 class _Dev:
@@ -1109,8 +1112,18 @@ class Pipeline:
         ref = (0.0, 0.0, 0.0) if target == EYE_TARGET else tc.pose0.t
         vp = man.viewport
         tc.depth = min(man.eye.inv().apply_point(ref)[2], -vp.z_near)
-        tc.scale = screen_to_eye_scale(tc.depth, vp.fovy_deg, vp.height)
         tc.roll = 0.0
+        tc.ray = None
+        if self._config.zoom_to_cursor:
+            # gestures about the point under the fingers (as the wheel zooms along the ray
+            # through the pointer): the ray through the start centroid, the target's origin
+            (ax, ay), (bx, by) = pts
+            rx, ry, _ = man.cursor_ray(0.5 * (ax + bx), 0.5 * (ay + by))
+            tc.ray = (rx, ry)
+            if target == EYE_TARGET:
+                tc.origin = (0.0, 0.0, 0.0)
+            else:
+                tc.origin = man.eye.inv().apply_point(tc.pose0.t)
         return tc
 
     def _touch_move(self, dev: _Dev, tc: _Touch, rd: Contacts, moved: list[int]) -> None:
@@ -1158,16 +1171,35 @@ class Pipeline:
         if tc.mode == "turntable":
             roll = 0.0  # turntable keeps the up axis up: no roll
         # pinch: the target's depth divided by the ratio (it looks k times bigger), never
-        # nearer than the near plane; pan: the centroid's pixels at the start depth
+        # nearer than the near plane; pan: the centroid's pixels at that depth
         z0 = tc.depth
         z1 = min(z0 / k, -vp.z_near)
-        s = tc.scale
+        s = screen_to_eye_scale(z1, vp.fovy_deg, vp.height)
         h = 0.5 * roll
-        mot = RigTForm((px * s, py * s, z1 - z0), Quat(math.cos(h), 0.0, 0.0, math.sin(h)))
+        c, sn = math.cos(roll), math.sin(roll)
+        rz = Quat(math.cos(h), 0.0, 0.0, math.sin(h))
         target = tc.target
         pose0 = tc.pose0
         pv = man.pivot
-        if pv is not None:
+        ray = tc.ray
+        if ray is not None:
+            # about the point under the fingers: P0 at depth z0 on the ray through the start
+            # centroid slides along that ray to depth z1, the twist turns about it, the pan
+            # moves it with the centroid; in the frame at the target's origin o (eye axes)
+            # that is t = (Rz - I)(o - P0) + D (docs/controller.md)
+            rx, ry = ray
+            ox, oy, _ = tc.origin
+            qx, qy = ox + z0 * rx, oy + z0 * ry  # o - P0 (Rz leaves its z alone)
+            dz = z1 - z0
+            t = (
+                c * qx - sn * qy - qx - dz * rx + px * s,
+                sn * qx + c * qy - qy - dz * ry + py * s,
+                dz,
+            )
+            mot = RigTForm(t, rz)
+        else:
+            mot = RigTForm((px * s, py * s, z1 - z0), rz)
+        if pv is not None and ray is None:  # the twist turns about the pivot
             mm = mot.inv() if target == EYE_TARGET else mot
             new = do_m_to_o_wrt_a(mm, pose0, make_pivot_frame(pv, tc.eye0))
         elif target == EYE_TARGET:
