@@ -30,6 +30,7 @@ from trackballd.devices.hid.decoder import HidDecoder
 from trackballd.devices.hid.descriptor import ReportDescriptor
 from trackballd.devices.readings import (
     AbsolutePosition,
+    Contact,
     Contacts,
     DeviceStatus,
     MultiAxis,
@@ -194,6 +195,16 @@ def test_pipeline_on_any_readings(tier: str) -> None:
         st.integers(0, 3), dev,
     )  # fmt: skip
     stat = st.builds(lambda s, d: DeviceStatus(s, device_id=d), st.sampled_from(list(Status)), dev)
+    # fingers from a small pool of tracking ids (so gestures go on across readings), at
+    # hostile places and ranges, repeated ids included
+    finger = st.builds(
+        Contact, st.integers(0, 3), st.integers(-1, 3), st.one_of(st.integers(0, 4096), i),
+        st.one_of(st.integers(0, 4096), i),
+    )  # fmt: skip
+    touch = st.builds(
+        lambda cs, hi, b, d: Contacts(tuple(cs), 0, hi, 0, hi, b, device_id=d),
+        st.lists(finger, max_size=3), st.integers(-5, 4096), buttons, dev,
+    )  # fmt: skip
     t_step = st.integers(0, 20_000_000)
 
     def check(case: list[tuple[int, object]]) -> None:
@@ -203,7 +214,9 @@ def test_pipeline_on_any_readings(tier: str) -> None:
             t += dt
             pipelines.feed(replace(r, t_ns=t))  # type: ignore[type-var]
 
-    readings = st.lists(st.tuples(t_step, st.one_of(rel, rel, ab, mx, stat)), max_size=40)
+    readings = st.lists(
+        st.tuples(t_step, st.one_of(rel, rel, ab, mx, stat, touch, touch)), max_size=40
+    )
     run_fuzz(tier, readings, check, "fuzz pipeline readings")
 
 
