@@ -163,7 +163,7 @@ class DeviceInfo:
 
     device_id: str
     name: str
-    kind: str  # "relative" | "absolute" | "multiaxis" | "unknown"
+    kind: str  # "relative" | "absolute" | "multiaxis" | "contacts" | "unknown"
     vid: int = 0
     pid: int = 0
     serial: str = ""
