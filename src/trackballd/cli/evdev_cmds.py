@@ -171,7 +171,7 @@ def _evdev_format(path: str) -> str | None:
 
 def decode_evdev_file(path: str, fmt: str, *, skip_bad: bool = False) -> int:
     from ..devices.formats.evdevrec import open_evdev_recording
-    from ..devices.readings import AbsolutePosition, MultiAxis, RelativeMotion
+    from ..devices.readings import AbsolutePosition, Contacts, MultiAxis, RelativeMotion
     from ..errors import LogFormatError
     from .hid_cmds import reading_json
 
@@ -186,7 +186,7 @@ def decode_evdev_file(path: str, fmt: str, *, skip_bad: bool = False) -> int:
     many = len(rec.devices) > 1
     out = sys.stdout
     for _line, r in rec.records():
-        if isinstance(r, RelativeMotion | AbsolutePosition | MultiAxis):
+        if isinstance(r, RelativeMotion | AbsolutePosition | MultiAxis | Contacts):
             obj = reading_json(r)
             if many:
                 obj["device"] = r.device_id

@@ -25,7 +25,7 @@ from ..devices.hid.backend import BACKEND_MODULES, DEFAULT_BACKEND
 from ..devices.hid.decoder import KIND_LABELS, HidDecoder
 from ..devices.hid.descriptor import ReportDescriptor
 from ..devices.hid.profiles import get_profile, profile_for
-from ..devices.readings import AbsolutePosition, Motion, MultiAxis, RelativeMotion
+from ..devices.readings import AbsolutePosition, Contacts, Motion, MultiAxis, RelativeMotion
 from ..errors import DescriptorError, DeviceError, LogFormatError, ReportError
 
 log = logging.getLogger(__name__)
@@ -192,8 +192,22 @@ def run_devices(args: argparse.Namespace) -> int:
 # -- decode ---------------------------------------------------------------------
 
 
-def reading_json(r: Motion) -> dict[str, Any]:
+def reading_json(r: Motion | Contacts) -> dict[str, Any]:
     """The JSON object `trackballd decode` prints for one reading."""
+    if isinstance(r, Contacts):
+        return {
+            "t_ns": r.t_ns,
+            "kind": "contacts",
+            "contacts": [
+                {"slot": c.slot, "id": c.tracking_id, "x": c.x, "y": c.y, "pressure": c.pressure}
+                for c in r.contacts
+            ],
+            "x_min": r.x_min,
+            "x_max": r.x_max,
+            "y_min": r.y_min,
+            "y_max": r.y_max,
+            "buttons": r.buttons,
+        }
     if isinstance(r, RelativeMotion):
         return {
             "t_ns": r.t_ns,

@@ -35,7 +35,16 @@ def test_decode_evemu_as_a_process() -> None:
     )
     assert p.returncode == 0, p.stderr
     first = json.loads(p.stdout.splitlines()[0])
-    assert (first["kind"], first["x"], first["y"], first["x_max"]) == ("absolute", 810, 507, 1280)
+    # a protocol-A touchpad: its MT contact, in the ABS_MT_POSITION range (not ABS_X's)
+    assert first["kind"] == "contacts" and first["contacts"] == [
+        {"slot": 0, "id": 0, "x": 1613, "y": 3628, "pressure": 0.0}
+    ]
+    assert (first["x_min"], first["x_max"], first["y_min"], first["y_max"]) == (
+        -4824,
+        5342,
+        -172,
+        5820,
+    )
     assert len(p.stdout.splitlines()) == 29
 
 

@@ -13,7 +13,13 @@ from hypothesis import strategies as st
 from trackballd.devices.evdev import codes as C
 from trackballd.devices.evdev.caps import AbsInfo, Capabilities, KernelState, button_bit
 from trackballd.devices.evdev.decoder import EvdevDecoder
-from trackballd.devices.readings import AbsolutePosition, MultiAxis, RelativeMotion
+from trackballd.devices.readings import (
+    AbsolutePosition,
+    Contact,
+    Contacts,
+    MultiAxis,
+    RelativeMotion,
+)
 
 EV_SYN, EV_KEY, EV_REL, EV_ABS, EV_MSC = 0, 1, 2, 3, 4
 SYN = (EV_SYN, 0, 0)
@@ -287,50 +293,103 @@ PAD = caps(
 SLOT, TID, MX, MY, MP = 0x2F, 0x39, 0x35, 0x36, 0x3A
 
 
+SYN_MT = (EV_SYN, 2, 0)
+
+
+def frames_of(out: list) -> list[list[tuple[int, int, int, int]]]:
+    return [[(c.slot, c.tracking_id, c.x, c.y) for c in r.contacts] for r in out]
+
+
 def test_protocol_b_slots() -> None:
     # the sequence of Documentation/input/multi-touch-protocol.rst, "Protocol Example B"
-    frames: list = []
-    dec = EvdevDecoder(PAD, on_contacts=frames.append)
-    run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, 45), (EV_ABS, MX, 100), (EV_ABS, MY, 200)])
-    run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, TID, 46), (EV_ABS, MX, 300), (EV_ABS, MY, 400), SYN])
-    run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, MX, 110), SYN])  # slot 0 moves: slot 1 unchanged
-    run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, TID, -1), SYN])  # slot 1 lifts
-    run(dec, [(EV_ABS, MX, 999), SYN])  # values of an empty slot: not a contact
-    run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, -1), SYN])
-    got = [[(c.slot, c.tracking_id, c.x, c.y) for c in f.contacts] for f in frames]
-    assert got == [
+    dec = EvdevDecoder(PAD, device_id="pad")
+    out = run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, 45), (EV_ABS, MX, 100), (EV_ABS, MY, 200)])
+    out += run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, TID, 46), (EV_ABS, MX, 300), (EV_ABS, MY, 400)])
+    out += run(dec, [SYN])
+    out += run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, MX, 110), SYN])  # slot 0 moves: 1 unchanged
+    out += run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, TID, -1), SYN])  # slot 1 lifts
+    out += run(dec, [(EV_ABS, MX, 999), SYN])  # values of an empty slot: not a contact
+    out += run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, -1), SYN])
+    assert all(isinstance(r, Contacts) for r in out)
+    assert frames_of(out) == [
         [(0, 45, 100, 200), (1, 46, 300, 400)],
         [(0, 45, 110, 200), (1, 46, 300, 400)],
         [(0, 45, 110, 200)],
-        [(0, 45, 110, 200)],
         [],
-    ]
-    f = frames[0]
-    assert (f.x_max, f.y_max) == (4089, 2811)
+    ]  # (the frame that moved only an empty slot changed nothing: no reading)
+    f = out[0]
+    assert (f.x_min, f.x_max, f.y_min, f.y_max) == (0, 4089, 0, 2811)
     assert f.normalized()[1] == (300 / 4089, 400 / 2811)
-    assert f.kind == "contacts"
+    assert f.kind == "contacts" and f.device_id == "pad" and f.t_ns == 1000
+
+
+def test_a_touchpad_gives_contacts_not_its_single_touch_position() -> None:
+    touch = [(EV_KEY, 0x14A, 1), (EV_KEY, 0x145, 1), (EV_ABS, 0, 7), (EV_ABS, 1, 8)]
+    mt = [(EV_ABS, SLOT, 0), (EV_ABS, TID, 3), (EV_ABS, MX, 7), (EV_ABS, MY, 8), (EV_ABS, MP, 255)]
+    click = [(EV_KEY, BTN_LEFT, 1), SYN]
+    out = run(EvdevDecoder(PAD), [*touch, *mt, SYN, *click])
+    assert [type(r) for r in out] == [Contacts, Contacts]
+    assert out[0].contacts == (Contact(0, 3, 7, 8, 1.0),) and out[0].buttons == 0
+    assert out[1].contacts == out[0].contacts and out[1].buttons == 1  # the clickpad's button
+    # single_touch: the old reading, the kernel's ABS_X/ABS_Y of the first finger
+    old = run(EvdevDecoder(PAD, single_touch=True), [*touch, *mt, SYN, *click])
+    assert [(type(r), r.x, r.y, r.touching, r.buttons) for r in old] == [
+        (AbsolutePosition, 7, 8, True, 0),
+        (AbsolutePosition, 7, 8, True, 1),
+    ]
 
 
 def test_mt_slot_values_do_not_leak_into_single_touch_axes() -> None:
-    dec = EvdevDecoder(PAD)
+    dec = EvdevDecoder(PAD, single_touch=True)
     out = run(dec, [(EV_KEY, 0x14A, 1), (EV_KEY, 0x145, 1), (EV_ABS, 0, 7), (EV_ABS, MX, 7), SYN])
     out += run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, MX, 7), SYN])  # same value, another slot
     assert [(r.x, r.touching) for r in out] == [(7, True)]
 
 
+def test_a_tablet_pen_stays_absolute() -> None:
+    assert TABLET.mt_protocol == "" and PAD.mt_protocol == "B"
+    out = run(EvdevDecoder(TABLET), [(EV_KEY, 0x140, 1), (EV_ABS, 0, 5), SYN])
+    assert [type(r) for r in out] == [AbsolutePosition]
+
+
 def test_mt_resync_after_syn_dropped() -> None:
-    frames: list = []
     kernel = KernelState(
-        keys=frozenset({0x14A, 0x14D}),
+        keys=frozenset({0x14A, 0x14D, BTN_LEFT}),
         abs={SLOT: 1, 0: 50},
         slots={TID: (7, 8, -1, -1, -1), MX: (10, 20, 0, 0, 0), MY: (1, 2, 0, 0, 0)},
     )
-    dec = EvdevDecoder(PAD, state=lambda: kernel, on_contacts=frames.append)
+    dec = EvdevDecoder(PAD, state=lambda: kernel)
     run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, 5), (EV_ABS, MX, 1), SYN])
-    run(dec, [DROPPED, (EV_ABS, TID, 99), SYN])
-    assert [(c.tracking_id, c.x, c.y) for c in frames[-1].contacts] == [(7, 10, 1), (8, 20, 2)]
-    run(dec, [(EV_ABS, MX, 25), SYN])  # the current slot came from the kernel too (1)
-    assert [c.x for c in frames[-1].contacts] == [10, 25]
+    (r,) = run(dec, [DROPPED, (EV_ABS, TID, 99), SYN])
+    assert [(c.tracking_id, c.x, c.y) for c in r.contacts] == [(7, 10, 1), (8, 20, 2)]
+    assert r.buttons == 1 and dec.dropped == dec.resyncs == 1
+    (r,) = run(dec, [(EV_ABS, MX, 25), SYN])  # the current slot came from the kernel too (1)
+    assert [c.x for c in r.contacts] == [10, 25]
+
+
+def test_mt_without_slot_state_drops_contacts_until_they_report() -> None:
+    # a recording (no kernel to ask): every contact goes, then comes back as it moves
+    dec = EvdevDecoder(PAD)
+    run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, 5), (EV_ABS, MX, 1), (EV_ABS, SLOT, 1)])
+    run(dec, [(EV_ABS, TID, 6), (EV_ABS, MX, 2), SYN])
+    (gone,) = run(dec, [DROPPED, (EV_ABS, MX, 50), SYN])
+    assert gone.contacts == () and dec.dropped == 1 and dec.resyncs == 0
+    (back,) = run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, MX, 3), SYN])  # slot 1 moves: its old id
+    assert frames_of([back]) == [[(1, 6, 3, 0)]]
+    (new,) = run(dec, [(EV_ABS, SLOT, 0), (EV_ABS, TID, 9), (EV_ABS, MY, 4), SYN])  # a new touch
+    assert frames_of([new]) == [[(0, 9, 1, 4), (1, 6, 3, 0)]]
+    # a kernel that refuses EVIOCGMTSLOTS gives a state without slots: the same
+    dec = EvdevDecoder(PAD, state=lambda: KernelState(keys=frozenset()))
+    run(dec, [(EV_ABS, TID, 5), (EV_ABS, MX, 1), SYN])
+    (gone,) = run(dec, [DROPPED, SYN])
+    assert gone.contacts == () and dec.resyncs == 1
+
+
+def test_fingers_down_at_open_come_from_the_kernel_state() -> None:
+    dec = EvdevDecoder(PAD)
+    dec.set_state(KernelState(slots={TID: (-1, 4, -1, -1, -1), MX: (0, 9, 0, 0, 0)}))
+    (r,) = run(dec, [(EV_ABS, SLOT, 1), (EV_ABS, MY, 5), SYN])
+    assert frames_of([r]) == [[(1, 4, 9, 5)]]
 
 
 @given(
@@ -339,16 +398,103 @@ def test_mt_resync_after_syn_dropped() -> None:
     )
 )
 def test_contacts_are_the_occupied_slots(events: list[tuple[int, int]]) -> None:
-    frames: list = []
-    dec = EvdevDecoder(PAD, on_contacts=frames.append)
+    dec = EvdevDecoder(PAD)
     slot, tids = 0, [-1] * 5  # an independent model of protocol B's slot state
+    out = []
     for code, v in events:
-        dec.feed(EV_ABS, code, v, 0)
+        out += dec.feed(EV_ABS, code, v, 0)
         if code == SLOT:
             slot = v
         elif code == TID and 0 <= slot < 5:
             tids[slot] = v
     dec.feed(EV_ABS, MX, 12345, 0)  # make the frame dirty if a slot is selected
-    dec.feed(0, 0, 0, 0)
+    out += dec.feed(0, 0, 0, 0)
     want = [(s, t) for s, t in enumerate(tids) if t >= 0]
     assert [(c.slot, c.tracking_id) for c in dec.contacts().contacts] == want
+    if out:
+        assert [(c.slot, c.tracking_id) for c in out[-1].contacts] == want
+
+
+# ----- multitouch (protocol A) ------------------------------------------------------------
+
+PAD_A = caps(
+    None,  # type: ignore[arg-type]
+    {BTN_LEFT, 0x14A},
+    {0: AbsInfo(0, 1280), 1: AbsInfo(0, 800), MX: AbsInfo(-4824, 5342), MY: AbsInfo(-172, 5820)},
+)
+PAD_A_IDS = caps(
+    None,  # type: ignore[arg-type]
+    {BTN_LEFT},
+    {MX: AbsInfo(0, 1000), MY: AbsInfo(0, 1000), TID: AbsInfo(0, 65535)},
+)
+
+
+def a_frame(*pts: tuple[int, ...]) -> list[tuple[int, int, int]]:
+    """One protocol-A frame: each contact's events then SYN_MT_REPORT; SYN_REPORT."""
+    ev: list[tuple[int, int, int]] = []
+    for p in pts:
+        if len(p) == 3:
+            ev.append((EV_ABS, TID, p[2]))
+        ev += [(EV_ABS, MX, p[0]), (EV_ABS, MY, p[1]), SYN_MT]
+    return [*ev, SYN] if pts else [SYN_MT, SYN]
+
+
+def test_protocol_a_contacts_get_stable_ids_by_nearness() -> None:
+    assert PAD_A.mt_protocol == "A" and PAD_A.kind == "absolute"
+    assert PAD_A_IDS.kind == "absolute"  # ABS_MT_POSITION only: still a pointer
+    dec = EvdevDecoder(PAD_A)
+    out = run(dec, a_frame((100, 100)))
+    out += run(dec, a_frame((900, 900), (110, 100)))  # a second finger, listed first
+    out += run(dec, a_frame((120, 100), (905, 900)))  # listed in the other order now
+    out += run(dec, a_frame((120, 100), (905, 900)))  # unchanged: nothing
+    out += run(dec, a_frame((906, 901)))  # the first finger lifts
+    out += run(dec, a_frame((50, 50), (907, 901)))  # a new one: a new id, the free slot 0
+    out += run(dec, a_frame())  # all up
+    assert frames_of(out) == [
+        [(0, 0, 100, 100)],
+        [(0, 0, 110, 100), (1, 1, 900, 900)],
+        [(0, 0, 120, 100), (1, 1, 905, 900)],
+        [(1, 1, 906, 901)],
+        [(0, 2, 50, 50), (1, 1, 907, 901)],
+        [],
+    ]
+    assert (out[0].x_min, out[0].x_max, out[0].y_min, out[0].y_max) == (-4824, 5342, -172, 5820)
+
+
+def test_protocol_a_with_tracking_ids_keeps_them() -> None:
+    dec = EvdevDecoder(PAD_A_IDS)
+    out = run(dec, a_frame((100, 100, 40), (900, 900, 41)))
+    out += run(dec, a_frame((890, 890, 41), (110, 110, 40)))  # the kernel's order changes
+    out += run(dec, a_frame((880, 880, 41)))
+    out += run(dec, a_frame((100, 100, 42), (870, 870, 41)))
+    assert frames_of(out) == [
+        [(0, 40, 100, 100), (1, 41, 900, 900)],
+        [(0, 40, 110, 110), (1, 41, 890, 890)],
+        [(1, 41, 880, 880)],
+        [(0, 42, 100, 100), (1, 41, 870, 870)],
+    ]
+
+
+def test_protocol_a_after_syn_dropped_the_next_frame_is_whole() -> None:
+    dec = EvdevDecoder(PAD_A, state=lambda: KernelState())
+    run(dec, a_frame((100, 100), (500, 500)))
+    # the drop cuts a frame: its contacts are discarded, the resync is not a lift
+    assert run(dec, [(EV_ABS, MX, 1), SYN_MT, DROPPED, (EV_ABS, MX, 2), SYN_MT, SYN]) == []
+    (r,) = run(dec, a_frame((101, 100), (501, 500)))
+    assert frames_of([r]) == [[(0, 0, 101, 100), (1, 1, 501, 500)]]
+
+
+@given(
+    st.lists(
+        st.lists(st.tuples(st.integers(0, 1000), st.integers(0, 1000)), max_size=6), max_size=30
+    )
+)
+def test_protocol_a_frames_keep_every_contact(frames: list[list[tuple[int, int]]]) -> None:
+    dec = EvdevDecoder(PAD_A)
+    for pts in frames:
+        run(dec, a_frame(*pts))
+        got = dec.contacts().contacts
+        # every listed contact, each once, on distinct slots with distinct ids
+        assert sorted((c.x, c.y) for c in got) == sorted(pts)
+        assert len({c.slot for c in got}) == len({c.tracking_id for c in got}) == len(pts)
+        assert [c.slot for c in got] == sorted(c.slot for c in got)

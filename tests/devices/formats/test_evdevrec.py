@@ -20,13 +20,14 @@ from trackballd.devices.formats.evemu import (
 )
 from trackballd.devices.formats.librecord import is_libinput_record, parse_libinput_record
 from trackballd.devices.formats.replay import ReplayDevice, detect_format, open_recording
-from trackballd.devices.readings import AbsolutePosition, RelativeMotion
+from trackballd.devices.readings import Contacts, RelativeMotion
 from trackballd.errors import LogFormatError
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "evdev"
 BCM = DATA / "bcm5974-touch.evemu"
 G903 = DATA / "g903-wheel.libinput.yaml"
 SYNAPTICS = DATA / "synaptics-manpage.libinput.yaml"
+PROTO_A = DATA / "protocol-a-3finger.evemu"
 
 
 def test_real_evemu_touchpad() -> None:
@@ -44,31 +45,59 @@ def test_real_evemu_touchpad() -> None:
     assert (rec.events[0].type, rec.events[0].code, rec.events[0].value) == (3, 0x30, 106)
 
 
-def test_real_evemu_replays_as_absolute_positions() -> None:
+def _protocol_a_frames(text: str) -> list[list[tuple[int, int]]]:
+    """Each frame's MT contacts (x, y) as the evemu text lists them (an oracle for the decoder)."""
+    frames, frame, cur = [], [], {}
+    for line in text.splitlines():
+        if not line.startswith("E:"):
+            continue
+        _, _, ty, code, value = line.split("#")[0].split()
+        if ty == "0003" and code in ("0035", "0036"):
+            cur[code] = int(value)
+        elif ty == "0000" and code == "0002":
+            if cur:
+                frame.append((cur.get("0035", 0), cur.get("0036", 0)))
+            cur = {}
+        elif ty == "0000" and code == "0000":
+            frames.append(frame)
+            frame = []
+    return frames
+
+
+def test_real_evemu_replays_as_contacts() -> None:
     rec = open_recording(BCM)
     assert rec.format == "evemu"
     assert [d.device_id for d in rec.devices] == ["evdev://05ac:0223"]
     out = [r for _, r in rec.records()]
-    # one per frame that changes X, Y, pressure or a key (counted here from the text)
-    state: dict[tuple[str, str], str] = {}
-    changed = frames = 0
-    moved = False
-    for line in BCM.read_text().splitlines():
-        if line.startswith("E:"):
-            _, _, ty, code, value = line.split("#")[0].split()
-            if ty == "0000" and code == "0000":
-                frames += 1
-                changed += moved
-                moved = False
-            elif ty == "0001" or (ty == "0003" and code in ("0000", "0001", "0018")):
-                moved = moved or state.get((ty, code)) != value
-                state[ty, code] = value
-    assert (frames, changed) == (29, 29)
-    assert len(out) == changed
-    assert all(isinstance(r, AbsolutePosition) and r.touching for r in out)
+    # protocol A: one Contacts per frame whose contacts changed (here every frame: the one
+    # finger moves in each), not the single-touch ABS_X/ABS_Y the driver sends beside them
+    frames = _protocol_a_frames(BCM.read_text())
+    assert len(frames) == 29
+    changed = [f for k, f in enumerate(frames) if k == 0 or f != frames[k - 1]]
+    assert all(isinstance(r, Contacts) for r in out)
+    assert [[(c.x, c.y) for c in r.contacts] for r in out] == changed
+    assert {c.tracking_id for r in out for c in r.contacts} == {0}  # one finger throughout
     first = out[0]
-    assert (first.x, first.y, first.x_max, first.y_max) == (810, 507, 1280, 800)
-    assert first.pressure == pytest.approx(53 / 256)
+    assert (first.x_min, first.x_max, first.y_min, first.y_max) == (-4824, 5342, -172, 5820)
+
+
+def test_protocol_a_evemu_file_with_three_fingers() -> None:
+    rec = parse_evemu(PROTO_A.read_text(), str(PROTO_A))
+    assert rec.caps.mt_protocol == "A" and rec.caps.kind == "absolute"
+    out = [r for _, r in open_recording(PROTO_A).records()]
+    listed = _protocol_a_frames(PROTO_A.read_text())
+    assert len(out) == len(listed) == 10  # the click frame changes the buttons
+    for r, pts in zip(out, listed, strict=True):
+        assert isinstance(r, Contacts)
+        assert sorted((c.x, c.y) for c in r.contacts) == sorted(pts)
+    ids = [[c.tracking_id for c in r.contacts] for r in out]
+    # the first finger keeps id 0 until it lifts; the second 1, the third 2, in any order
+    # the driver lists them
+    assert ids == [[0], [0], [0, 1], [0, 1], [0, 1, 2], [0, 1, 2], [0, 1, 2], [1, 2], [1], []]
+    by_id = {c.tracking_id: (c.x, c.y) for c in out[5].contacts}
+    assert by_id == {0: (150, 120), 1: (670, 470), 2: (400, 310)}
+    assert [r.buttons for r in out] == [0] * 6 + [1, 1, 0, 0]
+    assert out[0].contacts[0].pressure == pytest.approx(40 / 255)
 
 
 def test_real_libinput_record_hires_wheel_not_double_counted() -> None:
@@ -92,7 +121,11 @@ def test_real_libinput_record_touchpad() -> None:
     assert rec.caps.properties == {0, 2, 4}
     assert rec.caps.multitouch
     out = [x for _, x in open_recording(SYNAPTICS).records()]
-    assert [(x.x, x.y, x.touching) for x in out] == [(1218, 1922, True), (1330, 1928, True)]
+    assert all(isinstance(x, Contacts) for x in out)
+    assert [[(c.tracking_id, c.x, c.y) for c in x.contacts] for x in out] == [
+        [(1420, 1218, 1922)],
+        [(1420, 1330, 1928)],
+    ]
 
 
 def test_detection() -> None:
@@ -121,7 +154,7 @@ def test_replay_url_plays_an_evemu_file(tmp_path: Path) -> None:
     dev.open()
     got = dev.read(0.0)
     dev.close()
-    motions = [r for r in got if isinstance(r, AbsolutePosition)]
+    motions = [r for r in got if isinstance(r, Contacts)]
     assert len(motions) == 29 and motions[0].device_id == "pad"
     assert dev.info.kind == "absolute"
 
@@ -289,7 +322,7 @@ def test_libinput_record_errors_name_the_line(text: str, line: int, why: str) ->
 
 
 def test_truncated_real_files(tmp_path: Path) -> None:
-    for src in (BCM, G903):
+    for src in (BCM, G903, PROTO_A):
         text = src.read_text()
         cut = tmp_path / src.name
         cut.write_text(text[: len(text) * 2 // 3 + 7])
@@ -300,7 +333,7 @@ def test_truncated_real_files(tmp_path: Path) -> None:
             assert e.line is not None and e.path == str(cut)
 
 
-_REAL = {p.name: p.read_text() for p in (BCM, G903, SYNAPTICS)}
+_REAL = {p.name: p.read_text() for p in (BCM, G903, SYNAPTICS, PROTO_A)}
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -370,10 +403,8 @@ def test_real_touchpad_multitouch_slots() -> None:
     from trackballd.devices.evdev.decoder import EvdevDecoder
 
     [rec] = parse_libinput_record(SYNAPTICS.read_text())
-    frames: list = []
-    dec = EvdevDecoder(rec.caps, on_contacts=frames.append)
-    for e in rec.events:
-        dec.feed(e.type, e.code, e.value, e.t_ns)
+    dec = EvdevDecoder(rec.caps)
+    frames = [r for e in rec.events for r in dec.feed(e.type, e.code, e.value, e.t_ns)]
     got = [
         [(c.slot, c.tracking_id, c.x, c.y, round(c.pressure * 255)) for c in f.contacts]
         for f in frames

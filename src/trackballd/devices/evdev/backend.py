@@ -7,13 +7,18 @@ through python-evdev (imported at open, so machines without it still run the res
     evdev://name/Trackball               the first pointer whose name contains this (any case)
     ...?index=1                          the second match instead
     ...?grab=1                           exclusive (EVIOCGRAB): the desktop stops seeing it
+    ...?multitouch=0                     a touchpad as a single-touch absolute pointer (its
+                                         ABS_X/ABS_Y), not `Contacts` (decoder.py)
 
 At open: the capability bits and absinfo (ranges for scaling), the key and axis state
 (EVIOCGKEY / EVIOCGABS, so a button held at open is known), the event clock set to
 CLOCK_MONOTONIC (EVIOCSCLOCKID: readings are stamped on the clock the daemon uses), and the
 grab if asked. The grab is released by `close()`; the kernel releases it when the fd closes,
 so a SIGTERM or a crash releases it too. After SYN_DROPPED the decoder re-reads the state
-with the same ioctls. An unplugged device (ENODEV) raises `DeviceLost`.
+with the same ioctls, and a multitouch device's slots with EVIOCGMTSLOTS (python-evdev has
+no call for it; the ioctl is made here on its fd): all of them or, if the kernel refuses one,
+none (the decoder then drops the contacts until they report again). An unplugged device
+(ENODEV) raises `DeviceLost`.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from .listing import EvdevNode, enumerate_nodes, udev_rule_line
 
 log = logging.getLogger(__name__)
 
-URL_OPTIONS = ("index", "grab")
+URL_OPTIONS = ("index", "grab", "multitouch")
 # <linux/input.h>: _IOW('E', 0x90, int) and _IOW('E', 0xa0, int)
 EVIOCGRAB = 0x40044590
 EVIOCSCLOCKID = 0x400445A0
@@ -120,7 +125,8 @@ class EvdevSelector:
 
 
 def parse_evdev_url(parsed: DeviceURL) -> tuple[EvdevSelector, bool]:
-    """(which device, grab) from an evdev:// URL; `DeviceError` says what is wrong."""
+    """(which device, grab) from an evdev:// URL; `DeviceError` says what is wrong.
+    (`?multitouch=` is read by `device_from_url`.)"""
     opts = dict(parsed.options)
     unknown = sorted(set(opts) - set(URL_OPTIONS))
     if unknown:
@@ -193,6 +199,7 @@ class EvdevDevice:
         device_id: str,
         *,
         grab: bool = False,
+        single_touch: bool = False,
         url: str = "",
         opener: Callable[[str], InputDeviceLike] = _open_input_device,
         nodes: Callable[[], list[EvdevNode]] = enumerate_nodes,
@@ -200,6 +207,7 @@ class EvdevDevice:
         self.selector = selector
         self.device_id = device_id
         self.grab = grab
+        self.single_touch = single_touch
         self.url = url or f"evdev://{selector.describe()}"
         self._opener = opener
         self._nodes = nodes
@@ -276,7 +284,12 @@ class EvdevDevice:
                         ) from None
                     raise DeviceError(f"cannot grab {path}: {e.strerror}") from None
                 self.grabbed = True
-            decoder = EvdevDecoder(caps, device_id=self.device_id, state=self._kernel_state)
+            decoder = EvdevDecoder(
+                caps,
+                device_id=self.device_id,
+                state=self._kernel_state,
+                single_touch=self.single_touch,
+            )
             self.dev = dev
             decoder.set_state(self._kernel_state())
         except BaseException:
@@ -315,15 +328,15 @@ class EvdevDevice:
         except OSError as e:
             raise DeviceLost(f"{self.device_id}: {e.strerror or e}") from None
         slots: dict[int, tuple[int, ...]] = {}
-        if caps is not None and caps.multitouch:
-            n = min(MAX_SLOTS, caps.absinfo[C.ABS_MT_SLOT].maximum + 1)
-            for a in MT_AXES:
-                if a in axes:
-                    try:
+        if caps is not None and caps.mt_protocol == "B":
+            n = min(MAX_SLOTS, max(1, caps.absinfo[C.ABS_MT_SLOT].maximum + 1))
+            try:
+                for a in MT_AXES:
+                    if a in axes:
                         slots[a] = read_mt_slots(dev.fd, a, n)
-                    except OSError as e:  # not fatal: the slots resync as contacts move
-                        log.debug("%s: EVIOCGMTSLOTS: %s", self.device_id, e.strerror)
-                        break
+            except OSError as e:  # not fatal: the decoder drops the contacts until they move
+                log.info("%s: EVIOCGMTSLOTS: %s; contacts resync as they move", self.device_id, e)
+                slots = {}
         return KernelState(keys, ab, slots)
 
     def read(self, timeout_s: float) -> list[Reading]:
@@ -384,7 +397,8 @@ class EvdevDevice:
 def device_from_url(parsed: DeviceURL, device_id: str, **kw: Any) -> EvdevDevice:
     """The `urls.open_url` hook for evdev:// URLs (built, not yet opened)."""
     sel, grab = parse_evdev_url(parsed)
-    return EvdevDevice(sel, device_id, grab=grab, url=parsed.raw, **kw)
+    mt = url_flag("evdev", "multitouch", dict(parsed.options).get("multitouch", "1"))
+    return EvdevDevice(sel, device_id, grab=grab, single_touch=not mt, url=parsed.raw, **kw)
 
 
 __all__ = [

@@ -9,7 +9,8 @@ ID_INPUT_TABLET, ...), reduced to the readings trackballd has:
   descriptor flags them relative, else ABS_X..ABS_RZ; spacenavd reads either),
   unless it has joystick or gamepad buttons (a gamepad has ABS_X..ABS_RZ too);
 * "relative": REL_X and REL_Y (mice, trackballs, TrackPoints);
-* "absolute": ABS_X and ABS_Y, not a joystick (tablets, touchpads, touch screens);
+* "absolute": ABS_X and ABS_Y (or ABS_MT_POSITION_X and _Y), not a joystick (tablets,
+  touchpads, touch screens);
 * "none": anything else (keyboards, power buttons, accelerometers).
 """
 
@@ -101,15 +102,27 @@ class Capabilities:
             return KIND_MULTIAXIS
         if C.REL_X in rel and C.REL_Y in rel:
             return KIND_RELATIVE
-        if C.ABS_X in ab and C.ABS_Y in ab and not joystick:
+        if not joystick and (
+            (C.ABS_X in ab and C.ABS_Y in ab)
+            or (C.ABS_MT_POSITION_X in ab and C.ABS_MT_POSITION_Y in ab)
+        ):
             return KIND_ABSOLUTE
         return KIND_NONE
 
     @property
-    def multitouch(self) -> bool:
-        """Protocol-B multitouch (slots): touchpads, touch screens."""
+    def mt_protocol(self) -> str:
+        """The multitouch protocol (Documentation/input/multi-touch-protocol.rst): "B" with
+        slots (ABS_MT_SLOT), "A" without (contacts separated by SYN_MT_REPORT), "" for a
+        device with no ABS_MT_POSITION_X/Y."""
         ab = self.codes.get(C.EV_ABS, frozenset())
-        return C.ABS_MT_SLOT in ab and C.ABS_MT_POSITION_X in ab
+        if C.ABS_MT_POSITION_X not in ab or C.ABS_MT_POSITION_Y not in ab:
+            return ""
+        return "B" if C.ABS_MT_SLOT in ab and C.ABS_MT_SLOT in self.absinfo else "A"
+
+    @property
+    def multitouch(self) -> bool:
+        """Multitouch (protocol A or B): touchpads, touch screens."""
+        return bool(self.mt_protocol)
 
     def buttons(self) -> list[int]:
         """The button codes the readings carry (their bit numbers are `button_bit`'s)."""
@@ -129,8 +142,8 @@ class Capabilities:
             parts.append("pressure")
         if self.multitouch:
             slots = self.absinfo.get(C.ABS_MT_SLOT)
-            n = slots.maximum + 1 if slots is not None else 0
-            parts.append(f"multitouch ({n} slots)" if n else "multitouch")
+            n = slots.maximum + 1 if slots is not None and self.mt_protocol == "B" else 0
+            parts.append(f"multitouch ({n} slots)" if n else "multitouch (protocol A)")
         nb = len(self.buttons())
         if nb:
             parts.append(f"{nb} button" + ("s" if nb != 1 else ""))

@@ -45,6 +45,8 @@ ABS_MT_POSITION_X = 0x35
 ABS_MT_POSITION_Y = 0x36
 ABS_MT_TRACKING_ID = 0x39
 ABS_MT_PRESSURE = 0x3A
+ABS_MT_FIRST = 0x30  # ABS_MT_TOUCH_MAJOR: the per-contact axes run from here ...
+ABS_MT_LAST = 0x3D  # ... to ABS_MT_TOOL_Y
 
 # buttons
 BTN_MISC = 0x100
