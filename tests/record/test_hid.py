@@ -10,7 +10,7 @@ import pytest
 from trackballd.cli.main import main
 from trackballd.devices.formats.hidrecorder import parse_hid_recording
 from trackballd.devices.formats.replay import detect_format, open_recording
-from trackballd.devices.readings import AbsolutePosition, RelativeMotion
+from trackballd.devices.readings import Contacts, RelativeMotion
 from trackballd.devices.sim.device import VirtualClock
 from trackballd.errors import LogFormatError
 from trackballd.record.capture import Capture
@@ -36,9 +36,10 @@ def test_synaptics_first_report_is_the_documented_contact() -> None:
     # the file says: decoding gives X=401 Y=201 ... ContactCount=1 for the first line
     rs = _readings(HID_RECORDINGS / "synaptics_touchpad_06cb_7f28_lenovo_legion5.hid")
     first = rs[0]
-    assert isinstance(first, AbsolutePosition)
-    assert (first.x, first.y, first.touching) == (401, 201, True)
-    assert [r.t_ns for r in rs][:2] == [0, 124_738_000]  # the E: timestamps, exactly
+    assert isinstance(first, Contacts)
+    assert [(c.x, c.y) for c in first.contacts] == [(401, 201)]
+    # the E: timestamps, exactly (the second report repeats the first: no reading)
+    assert [r.t_ns for r in rs][:2] == [0, 249_932_000]
 
 
 def test_rollermouse_buttons_follow_hid_recorders_own_decode() -> None:

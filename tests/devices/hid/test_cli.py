@@ -44,23 +44,22 @@ def test_decode_relative_recording(capsys):
         }
 
 
-def test_decode_absolute_recording(capsys):
+def test_decode_touchpad_recording(capsys):
     rc, rows, _ = decode(capsys, REC / "synaptics_touchpad_06cb_7f28_lenovo_legion5.hid")
-    assert rc == 0 and len(rows) == 5
+    # five reports of one finger; the second repeats the first (a new scan time only)
+    assert rc == 0 and len(rows) == 4
     assert rows[0] == {
         "t_ns": 0,
-        "kind": "absolute",
-        "x": 401,
-        "y": 201,
+        "kind": "contacts",
+        "contacts": [{"slot": 0, "id": 0, "x": 401, "y": 201, "pressure": 0.0}],
         "x_min": 0,
         "x_max": 1224,
         "y_min": 0,
         "y_max": 804,
-        "pressure": 0.0,
-        "touching": True,
         "buttons": 0,
     }
-    assert rows[1]["t_ns"] == 124_738_000  # E: 000000.124738
+    assert rows[1]["t_ns"] == 249_932_000  # E: 000000.249932
+    assert [r["contacts"][0]["x"] for r in rows] == [0x191, 0x196, 0x1A8, 0x1C1]
 
 
 def test_decode_multiaxis_and_vendor_reports(capsys, tmp_path):

@@ -13,7 +13,12 @@ from hypothesis import strategies as st
 from trackballd.devices.hid.decoder import HidDecoder, coalesce
 from trackballd.devices.hid.descriptor import ReportDescriptor
 from trackballd.devices.hid.profiles import BUILTIN_PROFILES, get_profile, profile_for
-from trackballd.devices.readings import AbsolutePosition, MultiAxis, RelativeMotion
+from trackballd.devices.readings import (
+    AbsolutePosition,
+    Contacts,
+    MultiAxis,
+    RelativeMotion,
+)
 from trackballd.errors import DeviceError, ReportError
 
 from .fakehid import DATA
@@ -99,19 +104,17 @@ def test_contour_rollermouse_values_from_header(name):
         assert (r.buttons, r.dx, r.dy, r.wheel) == (mask, int(x), int(y), int(wheel))
 
 
-def test_synaptics_touchpad_first_contact():
+def test_synaptics_touchpad_recording_gives_its_contact():
     dec, dev = decoder_for("recordings/synaptics_touchpad_06cb_7f28_lenovo_legion5.hid")
     # Header: "decoding gives X=401 Y=201 ... for the first line"; layout: 03 | {conf/tip
-    # byte, X u16 (0..1224), Y u16 (0..804)} x 5 | ...
-    first = dec.feed(dev.events[0].data, 0)
-    assert len(first) == 1 and (first[0].x, first[0].y) == (401, 201)
-    for ev in dev.events:
-        (r,) = dec.feed(ev.data, ev.t_ns)
-        tip = bool(ev.data[1] & 0b10)
+    # byte, X u16 (0..1224), Y u16 (0..804)} x 5 | scan time u16 | count u8 | button
+    (first,) = dec.feed(dev.events[0].data, 0)
+    assert isinstance(first, Contacts) and [(c.x, c.y) for c in first.contacts] == [(401, 201)]
+    assert (first.x_min, first.x_max, first.y_min, first.y_max) == (0, 1224, 0, 804)
+    for ev in dev.events[1:]:
         x, y = struct.unpack("<HH", ev.data[2:6])
-        assert isinstance(r, AbsolutePosition)
-        assert (r.x, r.y, r.touching) == (x, y, tip)
-        assert (r.x_min, r.x_max, r.y_min, r.y_max) == (0, 1224, 0, 804)
+        for r in dec.feed(ev.data, ev.t_ns):
+            assert [(c.slot, c.tracking_id, c.x, c.y) for c in r.contacts] == [(0, 0, x, y)]
 
 
 def test_wacom_penpartner_pen_reports_decode_to_nothing():
@@ -225,30 +228,143 @@ def test_pen_hover_touch_pressure_and_leaving_range():
     assert dec.feed(pen(in_range=0), 5) == []  # then quiet until back in range
 
 
-def elan(tip, x, y, count, button=0, cid=0):
+def elan(tip, x, y, count, button=0, cid=0, conf=1):
     # Elan report 4: conf/tip/2 pad/contact id(4) | X u16 | Y u16 | scan time u16 |
     # contact count u8 | button bit + 7 pad | 2 const bytes
-    return bytes([4, 1 | tip << 1 | cid << 4]) + struct.pack("<HHHBBH", x, y, 0, count, button, 0)
+    b = conf | tip << 1 | cid << 4
+    return bytes([4, b]) + struct.pack("<HHHBBH", x, y, 0, count, button, 0)
 
 
-def test_multitouch_first_contact_and_hybrid_continuation_reports():
+def ids(rs):
+    return [[(c.slot, c.tracking_id, c.x, c.y) for c in r.contacts] for r in rs]
+
+
+def test_elan_hybrid_mode_accumulates_a_frame_over_reports():
     dec, _ = decoder_for("descriptors/elan_i2c_touchpad_04f3_3052.rdesc")
-    (a,) = dec.feed(elan(1, 1000, 500, count=2), 0)
-    assert (a.x, a.y, a.touching, a.x_max, a.y_max) == (1000, 500, True, 3209, 2097)
-    # The second contact of the frame comes in a report with contact count 0.
-    assert dec.feed(elan(1, 2000, 900, count=0, cid=1), 1) == []
-    (clk,) = dec.feed(elan(1, 1001, 501, count=1, button=1), 2)
-    assert clk.buttons == 1
-    (up,) = dec.feed(elan(0, 1001, 501, count=1), 3)
-    assert not up.touching
+    # one finger: a frame per report
+    (a,) = dec.feed(elan(1, 1000, 500, count=1, cid=3), 0)
+    assert isinstance(a, Contacts) and ids([a]) == [[(0, 0, 1000, 500)]]
+    assert (a.x_min, a.x_max, a.y_min, a.y_max, a.buttons) == (0, 3209, 0, 2097, 0)
+    # two fingers: count 2 then a continuation report (count 0) with the second contact
+    assert dec.feed(elan(1, 1010, 500, count=2, cid=3), 1) == []  # the frame is not whole yet
+    (b,) = dec.feed(elan(1, 2000, 900, count=0, cid=5), 2)
+    assert ids([b]) == [[(0, 0, 1010, 500), (1, 1, 2000, 900)]] and b.t_ns == 2
+    # three: count 3 and two continuations
+    assert dec.feed(elan(1, 1020, 500, count=3, cid=3), 3) == []
+    assert dec.feed(elan(1, 2010, 900, count=0, cid=5), 4) == []
+    (c,) = dec.feed(elan(1, 300, 300, count=0, cid=7), 5)
+    assert ids([c]) == [[(0, 0, 1020, 500), (1, 1, 2010, 900), (2, 2, 300, 300)]]
+    # the first finger lifts (reported once with the tip up), a click with the others
+    dec.feed(elan(0, 1020, 500, count=3, cid=3, button=1), 6)
+    dec.feed(elan(1, 2010, 900, count=0, cid=5), 7)
+    (d,) = dec.feed(elan(1, 300, 300, count=0, cid=7), 8)
+    assert ids([d]) == [[(1, 1, 2010, 900), (2, 2, 300, 300)]] and d.buttons == 1
+    # a new finger with a reused contact id: the free slot 0 and a new tracking id
+    dec.feed(elan(1, 50, 60, count=3, cid=3, button=1), 9)
+    dec.feed(elan(1, 2010, 900, count=0, cid=5, button=0), 10)  # (not the frame's button)
+    (e,) = dec.feed(elan(1, 300, 300, count=0, cid=7), 11)
+    assert ids([e]) == [[(0, 3, 50, 60), (1, 1, 2010, 900), (2, 2, 300, 300)]]
+    assert e.buttons == 1
+    # a palm (confidence 0) is not a contact; a count-0 report with no frame open: all up
+    (f,) = dec.feed(elan(1, 50, 60, count=1, cid=3, conf=0), 12)
+    assert ids([f]) == [[]]
+    assert dec.incomplete_frames == 0
+    dec.feed(elan(1, 1, 1, count=1, cid=1), 13)
+    (g,) = dec.feed(elan(0, 0, 0, count=0), 14)
+    assert ids([g]) == [[]] and g.buttons == 0
 
 
-def test_multitouch_reads_only_the_first_finger_collection():
-    dec, dev = decoder_for("recordings/synaptics_touchpad_06cb_7f28_lenovo_legion5.hid")
-    data = bytearray(dev.events[0].data)
-    data[6:11] = bytes([0x07]) + struct.pack("<HH", 999, 777)  # a second finger in slot 2
-    (r,) = dec.feed(bytes(data), 0)
-    assert (r.x, r.y) == (401, 201)
+def test_a_lost_continuation_report_drops_the_frame_and_is_counted():
+    dec, _ = decoder_for("descriptors/elan_i2c_touchpad_04f3_3052.rdesc")
+    assert dec.feed(elan(1, 10, 10, count=2, cid=1), 0) == []
+    (r,) = dec.feed(elan(1, 11, 11, count=1, cid=1), 1)  # a new frame before the 2nd contact
+    assert ids([r]) == [[(0, 0, 11, 11)]] and dec.incomplete_frames == 1
+
+
+def synaptics(*fingers, count=None, button=0):
+    """Synaptics 06cb:7a13 report 3: five {conf/tip/id(3)/pad, X u16, Y u16} | scan | count."""
+    body = b""
+    for k in range(5):
+        if k < len(fingers):
+            cid, x, y = fingers[k]
+            body += bytes([0b11 | cid << 2]) + struct.pack("<HH", x, y)
+        else:
+            body += bytes(5)
+    n = len(fingers) if count is None else count
+    return bytes([3]) + body + struct.pack("<HBB", 0, n, button)
+
+
+def test_synaptics_reads_every_finger_up_to_the_contact_count():
+    dec, _ = decoder_for("descriptors/synaptics_i2c_touchpad_06cb_7a13.rdesc")
+    (a,) = dec.feed(synaptics((0, 100, 200)), 0)
+    (b,) = dec.feed(synaptics((0, 101, 200), (1, 900, 800), (2, 500, 400)), 1)
+    assert ids([a, b]) == [
+        [(0, 0, 100, 200)],
+        [(0, 0, 101, 200), (1, 1, 900, 800), (2, 2, 500, 400)],
+    ]
+    assert (b.x_max, b.y_max) == (1228, 928)
+    # groups past the count are stale: not read
+    (c,) = dec.feed(synaptics((0, 102, 200), (1, 901, 800), (2, 501, 400), count=2), 2)
+    assert ids([c]) == [[(0, 0, 102, 200), (1, 1, 901, 800)]]
+    # the device lists the contacts in another order: the ids follow the contact ids
+    (d,) = dec.feed(synaptics((1, 902, 800), (0, 103, 200)), 3)
+    assert ids([d]) == [[(0, 0, 103, 200), (1, 1, 902, 800)]]
+    assert dec.feed(synaptics((1, 902, 800), (0, 103, 200)), 4) == []  # nothing changed
+    (e,) = dec.feed(synaptics((1, 902, 800), (0, 103, 200), button=1), 5)  # a click
+    assert e.buttons == 1 and ids([e]) == ids([d])
+
+
+def test_a_touch_screen_without_finger_collections_is_split_where_usages_repeat():
+    # the Anton touch screen: the second contact's fields sit in an unnamed collection
+    dec, _ = decoder_for("recordings/anton_touchpad_1130_3101.hid")
+    # report 2: tip/in range/conf | id u8 | X u16 | Y u16, twice, then count u8
+    rep = bytes([2, 0b111, 0]) + struct.pack("<HH", 10, 20) + bytes([0b111, 1])
+    (r,) = dec.feed(rep + struct.pack("<HH", 30, 40) + bytes([2]), 0)
+    assert ids([r]) == [[(0, 0, 10, 20), (1, 1, 30, 40)]] and (r.x_max, r.y_max) == (511, 511)
+
+
+def test_a_pen_stays_an_absolute_position():
+    dec, _ = decoder_for("descriptors/xppen_tablet_28bd_0905.rdesc")
+    (r,) = dec.feed(pen(tip=1, x=5, y=6), 0)
+    assert isinstance(r, AbsolutePosition)
+
+
+@given(
+    st.lists(
+        st.lists(
+            st.tuples(st.integers(0, 5), st.integers(0, 1228), st.integers(0, 928)),
+            max_size=5,
+            unique_by=(lambda f: f[0], lambda f: (f[1], f[2])),
+        ),
+        max_size=25,
+    )
+)
+def test_synaptics_contacts_are_the_listed_fingers(frames):
+    # an independent model: the contacts down are the distinct contact ids of each frame,
+    # a tracking id is kept while its contact id stays listed frame after frame
+    dec, _ = decoder_for("descriptors/synaptics_i2c_touchpad_06cb_7a13.rdesc")
+    prev: dict[int, int] = {}
+    last = None
+    for fingers in frames:
+        out = dec.feed(synaptics(*fingers), 0)
+        want = {cid: (x, y) for cid, x, y in fingers}
+        if out:
+            (r,) = out
+            last = r
+        if last is None:
+            assert not want
+            continue
+        got = {c.tracking_id: (c.x, c.y) for c in last.contacts}
+        assert sorted(got.values()) == sorted(want.values())
+        cur = {}
+        for c in last.contacts:
+            cid = next(k for k, v in want.items() if v == (c.x, c.y))
+            cur[cid] = c.tracking_id
+        for cid, tid in cur.items():
+            if cid in prev:
+                assert prev[cid] == tid
+        assert len({c.slot for c in last.contacts}) == len(last.contacts)
+        prev = cur
 
 
 # -- boot fallback, padding, errors ---------------------------------------------------

@@ -193,3 +193,31 @@ def test_mutated_real_descriptor(data, pos):
     except DescriptorError:
         return
     _decode_all(desc, [bytes(base[:32]), bytes(base[32:64]), bytes([4]) + bytes(base[:11])])
+
+
+TOUCHPADS = [
+    ("descriptors/elan_i2c_touchpad_04f3_3052.rdesc", 4),
+    ("descriptors/synaptics_i2c_touchpad_06cb_7a13.rdesc", 3),
+    ("recordings/anton_touchpad_1130_3101.hid", 2),
+]
+
+
+@SETTINGS
+@given(
+    st.sampled_from(TOUCHPADS),
+    st.lists(st.tuples(st.binary(max_size=40), st.booleans()), max_size=30),
+)
+def test_touchpad_reports_in_any_order_give_sane_contacts(pad, reports):
+    from trackballd.devices.readings import Contacts
+
+    path, rid = pad
+    dec = HidDecoder(ReportDescriptor.from_bytes(load(DATA / path).descriptor))
+    for body, aimed in reports:
+        for r in _feed(dec, (bytes([rid]) + body) if aimed else body):
+            if not isinstance(r, Contacts):
+                continue
+            slots = [c.slot for c in r.contacts]
+            assert slots == sorted(set(slots)) and len(slots) <= 64
+            assert len({c.tracking_id for c in r.contacts}) == len(slots)
+            assert all(0.0 <= c.pressure <= 1.0 for c in r.contacts)
+            assert r.x_min < r.x_max and r.y_min < r.y_max

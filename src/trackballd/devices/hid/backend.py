@@ -77,10 +77,10 @@ from urllib.parse import quote, unquote
 
 from ...errors import DescriptorError, DeviceError, DeviceLost, ReportError, UnsupportedDevice
 from ..base import Clock, SystemClock
-from ..readings import DeviceInfo, Motion, Reading
+from ..readings import DeviceInfo, Reading
 from ..urls import DeviceURL, url_flag
 from . import usages as U
-from .decoder import KIND_NONE, KIND_UNSUPPORTED, Classification, HidDecoder
+from .decoder import KIND_NONE, KIND_UNSUPPORTED, Classification, HidDecoder, HidReading
 from .descriptor import ReportDescriptor
 from .profiles import VENDOR_POINTER_PAGES, Profile, get_profile, profile_for
 
@@ -996,7 +996,7 @@ class HidDevice:
                     self.report_buffer,
                     self.full_drains,
                 )
-        got: list[Motion] = []
+        got: list[HidReading] = []
         for report in raw:
             self.reports += 1
             if self.raw_sink is not None:

@@ -12,11 +12,31 @@ descriptor (the rules hid-input applies, reduced to a pointer):
   from X/Y (raw, with their logical ranges), Tip Switch -> touching, Tip
   Pressure -> pressure normalised to 0..1 over its logical range, In Range,
   Barrel Switch -> button bit 1, Secondary Barrel Switch -> bit 2, Button page
-  (clickpads) -> buttons. Multi-touch devices: only the first contact (the
-  first Finger collection of the report) is decoded; reports whose Contact
-  Count is 0 (hybrid-mode continuation reports that carry contacts 2..n) give
-  nothing. When In Range drops with the tip up, one last reading (touching
-  False) is sent, then nothing until the tool is back in range.
+  (clickpads) -> buttons. When In Range drops with the tip up, one last reading
+  (touching False) is sent, then nothing until the tool is back in range.
+* Multi-touch digitizers (Windows Precision Touchpads, touch screens: a
+  digitizer application with a Contact Identifier, a Contact Count or more than
+  one contact in a report): `Contacts` instead, with every finger. The contact
+  fields are grouped as hid-multitouch groups them: one group per collection
+  inside the application (the Finger logical collections; any collection, named
+  or not), and a new group where a usage repeats. A frame is what the Contact
+  Count of its first report says: reports with Contact Count 0 that follow
+  carry the frame's further contacts (hybrid mode: one or a few contacts per
+  report), and only the first `count` groups of a report are read (the others
+  are stale). A count-0 report with no frame open is a frame of no contacts (a
+  button-only report; every finger up). A device without Contact Count sends a
+  whole frame in each report. A contact is down while Tip Switch (else Touch,
+  else In Range) is set and Confidence (if the device has it) is: a palm is not
+  a contact, as in hid-multitouch. Each new Contact Identifier gets the lowest
+  free slot and a new tracking id (0, 1, 2, ... as the kernel numbers them),
+  kept while the contact stays down and dropped when a complete frame no
+  longer lists it (a device without Contact Identifier: its place in the
+  frame). Buttons (a clickpad's Button 1) are read from a frame's first report
+  only, as hid-multitouch does for Win8 touchpads. x/y are raw, in the first
+  contact's X/Y logical ranges, Tip Pressure normalised to 0..1. A `Contacts`
+  is sent when a frame changes a contact or the buttons. A frame cut short (a
+  new count before the expected contacts came) is dropped, counted in
+  `incomplete_frames`.
 * Multi-axis Controller applications (3D mice): `MultiAxis` from X, Y, Z, Rx,
   Ry, Rz. Devices that split the axes across reports (SpaceMouse: X,Y,Z in
   report 1, Rx,Ry,Rz in report 2, buttons in report 3) are merged: absolute
@@ -43,7 +63,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-from ..readings import AbsolutePosition, Motion, MultiAxis, RelativeMotion
+from ..readings import AbsolutePosition, Contact, Contacts, Motion, MultiAxis, RelativeMotion
 from . import usages as U
 from .descriptor import CollectionKind, Field, ReportDescriptor
 from .profiles import Profile, is_vendor_pointer_application
@@ -73,6 +93,10 @@ BOOT_MOUSE_DESCRIPTOR = bytes.fromhex(
 )
 
 _PRIORITY = (KIND_MULTIAXIS, KIND_ABSOLUTE, KIND_RELATIVE)
+MAX_CONTACTS = 64  # per frame: more than any device's Contact Count Maximum
+
+HidReading = Motion | Contacts
+"""What the decoder makes of reports."""
 _set = object.__setattr__
 A4_WHEEL_ORIENTATION = 0x000100B8  # hid-a4tech.c: Generic Desktop usage 0xB8
 
@@ -171,6 +195,35 @@ class _Contact:
     touch: _Src | None = None
     in_range: _Src | None = None
     pressure: _Src | None = None
+    confidence: _Src | None = None
+    cid: _Src | None = None
+
+    def has(self, u: int) -> bool:
+        return getattr(self, _CONTACT_ATTR[u]) is not None
+
+
+_CONTACT_ATTR = {
+    U.GD_X: "x",
+    U.GD_Y: "y",
+    U.DIG_TIP_SWITCH: "tip",
+    U.DIG_TOUCH: "touch",
+    U.DIG_IN_RANGE: "in_range",
+    U.DIG_TIP_PRESSURE: "pressure",
+    U.DIG_CONFIDENCE: "confidence",
+    U.DIG_CONTACT_ID: "cid",
+}
+
+
+@dataclass(slots=True)
+class _Touch:
+    """A multi-touch application's frame being assembled and its contacts' slots."""
+
+    expected: int = 0
+    got: list[tuple[int, int, int, float]] = field(default_factory=list)  # cid, x, y, p
+    open: bool = False
+    slots: dict[int, tuple[int, int]] = field(default_factory=dict)  # cid -> (slot, id)
+    next_id: int = 0
+    last: tuple[tuple[Contact, ...], int] | None = None  # what the last Contacts said
 
 
 @dataclass(slots=True)
@@ -185,6 +238,7 @@ class _Plan:
     hwheel: _Src | None = None
     buttons: _Buttons = field(default_factory=_Buttons)
     contact: _Contact | None = None
+    contacts: list[_Contact] = field(default_factory=list)  # multi-touch: every group
     contact_count: _Src | None = None
     multitouch: bool = False
     axes: list[_Src | None] = field(default_factory=lambda: [None] * 6)
@@ -212,6 +266,7 @@ class _AppState:
     touching: bool = False
     x_range: tuple[int, int] = (0, 1)
     y_range: tuple[int, int] = (0, 1)
+    touch: _Touch = field(default_factory=_Touch)
 
 
 @dataclass(frozen=True, slots=True)
@@ -297,6 +352,7 @@ _INTERESTING = frozenset(
         U.DIG_BARREL_SWITCH,
         U.DIG_SECONDARY_BARREL_SWITCH,
         U.DIG_CONTACT_COUNT,
+        U.DIG_CONTACT_ID,
     }
 )
 
@@ -346,6 +402,7 @@ class HidDecoder:
         self.reports = 0
         self.padded = 0
         self.ignored = 0  # reports of no pointer application
+        self.incomplete_frames = 0  # multi-touch frames cut short (a report lost)
         self._state: dict[int, _AppState] = {}
         self._report_id = 0
         # Looked up on every report, so not recomputed from the descriptor each time.
@@ -480,10 +537,21 @@ class HidDecoder:
 
     # -- plans --------------------------------------------------------------
 
+    def _group_key(self, f: Field) -> int:
+        """The collection directly inside `f`'s application that holds it (-1: none)."""
+        cols = self.descriptor.collections
+        i = f.collection
+        while 0 <= i < len(cols) and cols[i].parent != f.application_index:
+            if cols[i].parent < 0:
+                return -1
+            i = cols[i].parent
+        return i if 0 <= i < len(cols) and i != f.application_index else -1
+
     def _plan_report(self, rid: int, app_kinds: dict[int, str]) -> list[_Plan]:
         d = self.descriptor
         plans: dict[int, _Plan] = {}
-        contacts: dict[int, _Contact] = {}  # finger collection index -> contact
+        # per application: its contact groups in report order, with their collection
+        groups: dict[int, list[tuple[int, _Contact]]] = {}
         for f in d.input_reports[rid].fields:
             kind = app_kinds.get(f.application_index)
             if kind not in _PRIORITY:
@@ -491,7 +559,7 @@ class HidDecoder:
             plan = plans.get(f.application_index)
             if plan is None:
                 plan = plans[f.application_index] = _Plan(kind, f.application_index)
-            finger = d.field_in(f, U.DIG_FINGER) if kind == KIND_ABSOLUTE else -1
+            key = self._group_key(f) if kind == KIND_ABSOLUTE else -1
             for i, u in _data_usages(f):
                 if i < 0:  # array field
                     is_buttons = any(_button_bit(x) is not None for x in f.usages)
@@ -513,37 +581,36 @@ class HidDecoder:
                         plan.axes_absolute[k] = not self._axes_relative(f)
                 elif kind == KIND_ABSOLUTE and u == U.DIG_CONTACT_COUNT:
                     plan.contact_count = plan.contact_count or src
-                elif kind == KIND_ABSOLUTE and u in (
-                    U.GD_X,
-                    U.GD_Y,
-                    U.DIG_TIP_SWITCH,
-                    U.DIG_TOUCH,
-                    U.DIG_IN_RANGE,
-                    U.DIG_TIP_PRESSURE,
-                ):
-                    if finger >= 0:
-                        plan.multitouch = True
-                        c = contacts.setdefault(finger, _Contact())
-                        # Only the first finger collection of the report is read.
-                        if plan.contact is None:
-                            plan.contact = c
-                        if c is not plan.contact:
-                            continue
-                    else:
-                        if plan.contact is None:
-                            plan.contact = _Contact()
-                        c = plan.contact
-                    _set_contact(c, u, src)
+                elif kind == KIND_ABSOLUTE and u in _CONTACT_ATTR:
+                    gs = groups.setdefault(f.application_index, [])
+                    # a new contact: another collection, or a usage the current one has
+                    if not gs or (key >= 0 and gs[-1][0] != key) or gs[-1][1].has(u):
+                        gs.append((key, _Contact()))
+                    _set_contact(gs[-1][1], u, src)
                 elif kind == KIND_RELATIVE and u in (U.GD_X, U.GD_Y):
                     if u == U.GD_X:
                         plan.x = plan.x or src
                     else:
                         plan.y = plan.y or src
+        for app, gs in groups.items():
+            plan = plans[app]
+            contacts = [c for _, c in gs]
+            multi = (
+                len(contacts) > 1
+                or plan.contact_count is not None
+                or any(c.cid is not None for c in contacts)
+            )
+            if multi:
+                plan.multitouch = True
+                plan.contacts = [c for c in contacts if c.x is not None or c.y is not None]
+                plan.contact = plan.contacts[0] if plan.contacts else None
+            else:
+                plan.contact = contacts[0]
         return list(plans.values())
 
     # -- decoding -----------------------------------------------------------
 
-    def _stamp(self, r: Motion) -> Motion:
+    def _stamp(self, r: HidReading) -> HidReading:
         # `r` was made a moment ago in this call and has not escaped: setting its slots
         # is replace() without the copy (~5 us a reading on this path).
         self._seq += 1
@@ -551,7 +618,7 @@ class HidDecoder:
         _set(r, "device_id", self.device_id)
         return r
 
-    def feed(self, data: bytes, t_ns: int = 0) -> list[Motion]:
+    def feed(self, data: bytes, t_ns: int = 0) -> list[HidReading]:
         """Readings from one raw input report (report ID first when the device uses IDs).
 
         Raises `ReportError` for an empty report, an undeclared report ID, or (with
@@ -574,11 +641,14 @@ class HidDecoder:
             self.ignored += 1
             return []
         bits = int.from_bytes(payload, "little")
-        out: list[Motion] = []
+        out: list[HidReading] = []
         for plan in plans:
             st = self._state.get(plan.app_index)
             if st is None:  # not setdefault: it would build an _AppState every report
                 st = self._state[plan.app_index] = _AppState()
+            if plan.multitouch:
+                out.extend(self._touch(plan, st, bits, t_ns))
+                continue
             if plan.buttons:
                 st.buttons = plan.buttons.get(bits)
             if plan.kind == KIND_RELATIVE:
@@ -622,13 +692,77 @@ class HidDecoder:
         tx, ty, tz, rx, ry, rz = axes
         return MultiAxis(tx, ty, tz, rx, ry, rz, st.buttons, t_ns=t_ns)
 
+    def _touch(self, p: _Plan, st: _AppState, bits: int, t_ns: int) -> list[HidReading]:
+        """One report of a multi-touch application (see the module docstring)."""
+        tc = st.touch
+        groups = p.contacts
+        n = p.contact_count.get(bits) if p.contact_count is not None else None
+        if n is None:  # no count (or a null one): the report is the frame
+            first, expected = True, len(groups)
+        elif n > 0:
+            if tc.open:
+                self.incomplete_frames += 1
+            first, expected = True, min(n, MAX_CONTACTS)
+        elif tc.open:
+            first, expected = False, tc.expected  # a hybrid-mode continuation report
+        else:
+            first, expected = True, 0
+        if first:
+            tc.got, tc.expected = [], expected
+            if p.buttons:
+                st.buttons = p.buttons.get(bits)
+        for c in groups[: max(0, tc.expected - len(tc.got))]:
+            if c.tip is not None:
+                down = bool(c.tip.get(bits))
+            elif c.touch is not None:
+                down = bool(c.touch.get(bits))
+            else:
+                down = c.in_range is None or bool(c.in_range.get(bits))
+            if c.confidence is not None and not c.confidence.get(bits):
+                down = False  # a palm
+            cid = c.cid.get(bits) if c.cid is not None else len(tc.got)
+            if not down or cid is None:
+                tc.got.append((-1, 0, 0, 0.0))  # counted toward the frame, not a contact
+                continue
+            pressure = 0.0
+            if c.pressure is not None:
+                pv = c.pressure.get(bits)
+                f = c.pressure.field
+                span = f.logical_max - f.logical_min
+                if pv is not None and span > 0:
+                    pressure = min(1.0, max(0.0, (pv - f.logical_min) / span))
+            tc.got.append((cid, self._val(c.x, bits), self._val(c.y, bits), pressure))
+        if len(tc.got) < tc.expected:
+            tc.open = True
+            return []
+        tc.open = False
+        if groups and groups[0].x is not None:
+            st.x_range = (groups[0].x.field.logical_min, groups[0].x.field.logical_max)
+        if groups and groups[0].y is not None:
+            st.y_range = (groups[0].y.field.logical_min, groups[0].y.field.logical_max)
+        held = {cid: (x, y, pr) for cid, x, y, pr in tc.got if cid >= 0}
+        for cid in [k for k in tc.slots if k not in held]:
+            del tc.slots[cid]  # lifted, or no longer listed
+        taken = {s for s, _ in tc.slots.values()}
+        contacts = []
+        for cid, (x, y, pr) in held.items():
+            if cid not in tc.slots:
+                slot = next(k for k in range(len(taken) + 1) if k not in taken)
+                taken.add(slot)
+                tc.slots[cid] = (slot, tc.next_id)
+                tc.next_id = (tc.next_id + 1) & 0xFFFF  # the kernel's TRKID_MAX
+            slot, tid = tc.slots[cid]
+            contacts.append(Contact(slot, tid, x, y, pr))
+        contacts.sort(key=lambda c: c.slot)
+        now = (tuple(contacts), st.buttons)
+        if now == tc.last:
+            return []
+        tc.last = now
+        return [Contacts(now[0], *st.x_range, *st.y_range, st.buttons, t_ns=t_ns)]
+
     def _absolute(self, p: _Plan, st: _AppState, bits: int, t_ns: int) -> list[Motion]:
         out: list[Motion] = []
         c = p.contact or _Contact()
-        if p.contact_count is not None and p.multitouch:
-            n = p.contact_count.get(bits)
-            if n == 0:
-                return out  # continuation report of a hybrid-mode multi-touch device
         x = c.x.get(bits) if c.x else None
         y = c.y.get(bits) if c.y else None
         if x is not None:
@@ -679,7 +813,7 @@ class HidDecoder:
             out.append(RelativeMotion(0, 0, wheel, hwheel, st.buttons, t_ns=t_ns))
         return out
 
-    def coalesce(self, readings: Sequence[Motion]) -> list[Motion]:
+    def coalesce(self, readings: Sequence[HidReading]) -> list[HidReading]:
         return coalesce(readings, sum_multiaxis=self.multiaxis_relative)
 
 
@@ -696,9 +830,13 @@ def _set_contact(c: _Contact, u: int, src: _Src) -> None:
         c.in_range = c.in_range or src
     elif u == U.DIG_TIP_PRESSURE:
         c.pressure = c.pressure or src
+    elif u == U.DIG_CONFIDENCE:
+        c.confidence = c.confidence or src
+    elif u == U.DIG_CONTACT_ID:
+        c.cid = c.cid or src
 
 
-def coalesce(readings: Sequence[Motion], *, sum_multiaxis: bool = False) -> list[Motion]:
+def coalesce(readings: Sequence[HidReading], *, sum_multiaxis: bool = False) -> list[HidReading]:
     """Merge runs of readings that differ only in motion, losing no relative motion.
 
     Consecutive readings of one kind with the same buttons (and, for absolute
@@ -706,9 +844,10 @@ def coalesce(readings: Sequence[Motion], *, sum_multiaxis: bool = False) -> list
     wheel and hwheel are summed; absolute positions and 3D-mouse displacement
     keep the newest value (summed instead when `sum_multiaxis`, for devices
     whose axes really are relative). Button and touch transitions are never
-    merged away. The merged reading has the newest `t_ns` and `seq`.
+    merged away. The merged reading has the newest `t_ns` and `seq`. `Contacts` pass
+    through unmerged.
     """
-    out: list[Motion] = []
+    out: list[HidReading] = []
     # A run of relative readings is summed in locals and built once at its end: a
     # replace() per reading costs more than decoding it.
     run: RelativeMotion | None = None  # the newest reading of the open relative run

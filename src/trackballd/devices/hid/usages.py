@@ -81,6 +81,8 @@ DIG_CONFIDENCE = usage(PAGE_DIGITIZER, 0x47)
 DIG_CONTACT_ID = usage(PAGE_DIGITIZER, 0x51)
 DIG_CONTACT_COUNT = usage(PAGE_DIGITIZER, 0x54)
 DIG_SCAN_TIME = usage(PAGE_DIGITIZER, 0x56)
+DIG_INPUT_MODE = usage(PAGE_DIGITIZER, 0x52)  # feature: 0 mouse, 3 multi-input (PTP)
+DIG_CONTACT_COUNT_MAX = usage(PAGE_DIGITIZER, 0x55)
 DIG_SECONDARY_BARREL_SWITCH = usage(PAGE_DIGITIZER, 0x5A)
 
 MULTI_AXES = (GD_X, GD_Y, GD_Z, GD_RX, GD_RY, GD_RZ)
@@ -141,6 +143,8 @@ _NAMES = {
     DIG_CONTACT_ID: "Contact Identifier",
     DIG_CONTACT_COUNT: "Contact Count",
     DIG_SCAN_TIME: "Scan Time",
+    DIG_INPUT_MODE: "Input Mode",
+    DIG_CONTACT_COUNT_MAX: "Contact Count Maximum",
     DIG_SECONDARY_BARREL_SWITCH: "Secondary Barrel Switch",
 }
 
