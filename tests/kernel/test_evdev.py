@@ -299,9 +299,10 @@ TOUCHPADS = ["synaptics_touchpad_06cb_7f28_lenovo_legion5.hid"]
 @pytest.mark.parametrize("name", TOUCHPADS)
 def test_touchpad_reports_become_contacts(make_uhid, name: str) -> None:
     """A precision touchpad's recorded reports through hid-multitouch: protocol-B slots, read
-    into `Contacts`; each finger position the hidraw decoder finds is a contact position."""
+    into `Contacts`, the same the hidraw decoder makes of the reports (tests/kernel/
+    test_multitouch.py plays fingers of its own through both paths at once)."""
     from trackballd.devices.hid.descriptor import ReportDescriptor
-    from trackballd.devices.readings import AbsolutePosition
+    from trackballd.devices.readings import Contacts
 
     from .conftest import data_files
 
@@ -314,7 +315,7 @@ def test_touchpad_reports_become_contacts(make_uhid, name: str) -> None:
             out = ref.feed(r, 0)
         except Exception:
             continue
-        touches += [(x.x, x.y) for x in out if isinstance(x, AbsolutePosition) and x.touching]
+        touches += [[(c.x, c.y) for c in x.contacts] for x in out if isinstance(x, Contacts)]
     uh = make_uhid(f)
     nodes = uh.create()
     assert nodes.driver == "hid-multitouch", nodes
@@ -329,22 +330,21 @@ def test_touchpad_reports_become_contacts(make_uhid, name: str) -> None:
         if not d.caps.multitouch:
             d.close()
             continue
-        d.decoder.on_contacts = frames.append
         with d:
             for r in reports:
                 uh.send(r)
-                d.read(0.05)
+                frames += [x for x in d.read(0.05) if isinstance(x, Contacts)]
             for _ in range(20):
-                if not d.read(0.2) and frames:
+                got = [x for x in d.read(0.2) if isinstance(x, Contacts)]
+                frames += got
+                if not got and len(frames) >= len(touches):
                     break
         break
-    positions = {(c.x, c.y) for fr in frames for c in fr.contacts}
-    print(
-        f"{name}: {len(frames)} frames, {len(touches)} hidraw touches, max fingers "
-        f"{max((len(fr.contacts) for fr in frames), default=0)}"
-    )
-    assert frames, "no multitouch frames"
-    assert touches and set(touches) <= positions, sorted(set(touches) - positions)[:5]
+    print(f"{name}: {len(frames)} frames, {len(touches)} hidraw frames")
+    assert touches, "the hidraw decoder found no contacts"
+    # (hid-multitouch may release the finger after 100 ms of silence: compare the touches)
+    got = [[(c.x, c.y) for c in fr.contacts] for fr in frames if fr.contacts]
+    assert got == touches
 
 
 # ----- the evdev udev rule, through udev's own rules engine (as tests/kernel/test_udev.py) --
