@@ -741,9 +741,11 @@ class HidDecoder:
         if groups and groups[0].y is not None:
             st.y_range = (groups[0].y.field.logical_min, groups[0].y.field.logical_max)
         held = {cid: (x, y, pr) for cid, x, y, pr in tc.got if cid >= 0}
+        # a slot freed in this frame is not given to another contact before the next one
+        # (input_mt_get_slot_by_key: the slots used in the frame are not free)
+        taken = {s for s, _ in tc.slots.values()}
         for cid in [k for k in tc.slots if k not in held]:
             del tc.slots[cid]  # lifted, or no longer listed
-        taken = {s for s, _ in tc.slots.values()}
         contacts = []
         for cid, (x, y, pr) in held.items():
             if cid not in tc.slots:
