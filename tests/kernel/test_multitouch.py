@@ -127,9 +127,12 @@ def script(lay: Layout) -> list[list[Finger]]:
         frames.append([at(2, 0.2, 0.3, k), at(5, 0.6, 0.5, k)])
     for k in range(6, 9):
         frames.append([at(2, 0.2, 0.3, k), at(5, 0.6, 0.5, k), at(1, 0.4, 0.7, k)])
-    frames.append([at(2, 0.2, 0.3, 8, tip=0), at(5, 0.6, 0.5, 9), at(1, 0.4, 0.7, 9)])
-    frames.append([at(5, 0.6, 0.5, 10), at(1, 0.4, 0.7, 10)])
-    frames.append([at(5, 0.6, 0.5, 10, tip=0), at(1, 0.4, 0.7, 10, tip=0)])
+    # the first finger lifts as a fourth lands (a slot freed in a frame is not reused in it)
+    frames.append(
+        [at(2, 0.2, 0.3, 8, tip=0), at(5, 0.6, 0.5, 9), at(1, 0.4, 0.7, 9), at(7, 0.1, 0.1, 9)]
+    )
+    frames.append([at(5, 0.6, 0.5, 10), at(1, 0.4, 0.7, 10), at(7, 0.1, 0.1, 10)])
+    frames.append([at(5, 0.6, 0.5, 10, 0), at(1, 0.4, 0.7, 10, 0), at(7, 0.1, 0.1, 10, 0)])
     return frames
 
 
@@ -242,7 +245,7 @@ def test_evdev_and_hidraw_give_the_same_contacts(touchpad, name: str) -> None:
     print(f"{name}: {len(frames)} frames; evdev {len(got_ev)}, hidraw {len(got_hid)}")
     assert [sorted((c.x, c.y) for c in r.contacts) for r in got_ev] == want
     assert [sorted((c.x, c.y) for c in r.contacts) for r in got_hid] == want
-    assert [len(r.contacts) for r in got_ev] == [1, 1, 1, 2, 2, 2, 3, 3, 3, 2, 2, 0]
+    assert [len(r.contacts) for r in got_ev] == [1, 1, 1, 2, 2, 2, 3, 3, 3, 3, 3, 0]
     for a, b in zip(got_ev, got_hid, strict=True):
         assert (a.x_min, a.x_max, a.y_min, a.y_max) == (b.x_min, b.x_max, b.y_min, b.y_max)
         assert (a.x_max, a.y_max) == (lay.x_max, lay.y_max)
@@ -254,7 +257,8 @@ def test_evdev_and_hidraw_give_the_same_contacts(touchpad, name: str) -> None:
         for a, b in zip(got_ev, got_hid, strict=True)
         for c, d in zip(a.contacts, b.contacts, strict=True)
     }
-    assert len(pairs) == len({p[0] for p in pairs}) == len({p[1] for p in pairs}) == 3
+    assert len(pairs) == len({p[0] for p in pairs}) == len({p[1] for p in pairs}) == 4
+    assert [c.slot for c in got_ev[9].contacts] == [1, 2, 3]
 
 
 def test_syn_dropped_on_a_touchpad_resyncs_its_slots(touchpad) -> None:

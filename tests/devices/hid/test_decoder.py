@@ -286,8 +286,9 @@ def synaptics(*fingers, count=None, button=0):
     body = b""
     for k in range(5):
         if k < len(fingers):
-            cid, x, y = fingers[k]
-            body += bytes([0b11 | cid << 2]) + struct.pack("<HH", x, y)
+            cid, x, y, *tip = fingers[k]
+            b = 1 | (tip[0] if tip else 1) << 1 | cid << 2
+            body += bytes([b]) + struct.pack("<HH", x, y)
         else:
             body += bytes(5)
     n = len(fingers) if count is None else count
@@ -312,6 +313,12 @@ def test_synaptics_reads_every_finger_up_to_the_contact_count():
     assert dec.feed(synaptics((1, 902, 800), (0, 103, 200)), 4) == []  # nothing changed
     (e,) = dec.feed(synaptics((1, 902, 800), (0, 103, 200), button=1), 5)  # a click
     assert e.buttons == 1 and ids([e]) == ids([d])
+    # contact 0 lifts as contact 4 lands: slot 0 is not reused within the frame (the kernel's
+    # rule, so both paths agree); the next new contact takes it
+    (f,) = dec.feed(synaptics((0, 103, 200, 0), (1, 902, 800), (4, 10, 20)), 6)
+    assert ids([f]) == [[(1, 1, 902, 800), (2, 3, 10, 20)]]
+    (g,) = dec.feed(synaptics((1, 902, 800), (4, 10, 20), (5, 30, 40)), 7)
+    assert ids([g]) == [[(0, 4, 30, 40), (1, 1, 902, 800), (2, 3, 10, 20)]]
 
 
 def test_a_touch_screen_without_finger_collections_is_split_where_usages_repeat():
