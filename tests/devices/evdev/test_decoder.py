@@ -498,3 +498,28 @@ def test_protocol_a_frames_keep_every_contact(frames: list[list[tuple[int, int]]
         assert sorted((c.x, c.y) for c in got) == sorted(pts)
         assert len({c.slot for c in got}) == len({c.tracking_id for c in got}) == len(pts)
         assert [c.slot for c in got] == sorted(c.slot for c in got)
+
+
+_MT_EVENTS = st.one_of(
+    st.tuples(
+        st.just(EV_ABS), st.sampled_from([SLOT, TID, MX, MY, MP, 0x30, 0, 1]), st.integers(-5, 70)
+    ),
+    st.tuples(st.just(EV_ABS), st.sampled_from([MX, MY, MP]), st.integers(-(2**31), 2**31 - 1)),
+    st.tuples(st.just(EV_KEY), st.sampled_from([BTN_LEFT, 0x14A, 0x145]), st.integers(0, 2)),
+    st.sampled_from([SYN, SYN_MT, DROPPED, (EV_REL, 8, 1)]),
+)
+
+
+@given(st.lists(_MT_EVENTS, max_size=150), st.booleans())
+def test_any_multitouch_stream_gives_sane_contacts(events: list, with_state: bool) -> None:
+    state = (lambda: KernelState(slots={TID: (1, -1, 2)})) if with_state else None
+    for c in (PAD, PAD_A, PAD_A_IDS):
+        dec = EvdevDecoder(c, state=state)
+        for r in run(dec, events):
+            assert isinstance(r, Contacts | RelativeMotion)
+            if isinstance(r, Contacts):
+                slots = [k.slot for k in r.contacts]
+                assert slots == sorted(set(slots)) and len(slots) <= 64
+                assert all(0.0 <= k.pressure <= 1.0 for k in r.contacts)
+                if c is PAD_A:  # ids of our own making: distinct
+                    assert len({k.tracking_id for k in r.contacts}) == len(slots)
