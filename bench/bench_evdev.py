@@ -5,19 +5,45 @@ Rows:
   SYN_REPORT; a hi-res wheel notch every 50 frames), beside the hidraw decoder on the
   same motion as 5-byte boot-mouse reports (the other way the same mouse is read);
 - evemu parsing (lines/s) and libinput-record parsing (our YAML-subset reader), beside
-  PyYAML's C loader on the same libinput file (the peer: what a YAML library costs).
+  PyYAML's C loader on the same libinput file (the peer: what a YAML library costs);
+- a touchpad: two fingers moving, as protocol-B frames into the evdev decoder and as the
+  Synaptics 06cb:7a13's Precision Touchpad reports (tests/data/hid) into the hidraw
+  decoder, `Contacts` readings/s (a touchpad reports at 100-250 Hz).
 """
 
 from __future__ import annotations
 
 import random
+import struct
+from pathlib import Path
 
 from bench.common import fmt_rate, median_time, table
-from trackballd.devices.evdev.caps import Capabilities
+from trackballd.devices.evdev.caps import AbsInfo, Capabilities
 from trackballd.devices.evdev.decoder import EvdevDecoder
 from trackballd.devices.formats.evemu import format_event, format_header, parse_evemu
+from trackballd.devices.formats.hidrecorder import parse_hid_recording
 from trackballd.devices.formats.librecord import parse_libinput_record
 from trackballd.devices.hid.decoder import HidDecoder
+from trackballd.devices.hid.descriptor import ReportDescriptor
+
+PTP = Path(__file__).resolve().parents[1] / "tests/data/hid/descriptors"
+PTP /= "synaptics_i2c_touchpad_06cb_7a13.rdesc"
+TOUCH_FRAMES = 20_000
+PAD = Capabilities(
+    "bench touchpad",
+    0x18,
+    0x6CB,
+    0x7A13,
+    codes={1: frozenset({272, 325, 330, 333}), 3: frozenset({0, 1, 0x2F, 0x35, 0x36, 0x39})},
+    absinfo={
+        0: AbsInfo(0, 1228),
+        1: AbsInfo(0, 928),
+        0x2F: AbsInfo(0, 4),
+        0x35: AbsInfo(0, 1228),
+        0x36: AbsInfo(0, 928),
+        0x39: AbsInfo(0, 65535),
+    },
+)
 
 FRAMES = 100_000
 CAPS = Capabilities(
@@ -63,6 +89,48 @@ def _libinput_text(frames: int) -> str:
             f"    - [{s:3d}, {us:6d},   0,   0,       0] # ------------ SYN_REPORT (0) ------",
         ]
     return "\n".join(out) + "\n"
+
+
+def _touch() -> tuple[list[tuple[int, int, int, int]], list[bytes]]:
+    """Two fingers moving: evdev protocol-B events and the same frames as PTP reports."""
+    events: list[tuple[int, int, int, int]] = []
+    reports: list[bytes] = []
+    for i in range(TOUCH_FRAMES):
+        t = i * 7_000_000
+        a = (100 + i % 900, 200 + i % 600)
+        b = (1100 - i % 900, 700 - i % 600)
+        if i == 0:
+            events += [(3, 0x2F, 0, t), (3, 0x39, 1, t), (3, 0x2F, 1, t), (3, 0x39, 2, t)]
+        for slot, (x, y) in enumerate((a, b)):
+            events += [(3, 0x2F, slot, t), (3, 0x35, x, t), (3, 0x36, y, t)]
+        events += [(3, 0, a[0], t), (3, 1, a[1], t), (0, 0, 0, t)]
+        body = b"".join(
+            bytes([0b11 | cid << 2]) + struct.pack("<HH", x, y) for cid, (x, y) in enumerate((a, b))
+        )
+        reports.append(bytes([3]) + body + bytes(15) + struct.pack("<HBB", i & 0xFFFF, 2, 0))
+    return events, reports
+
+
+def _touch_rows() -> list[list[str]]:
+    events, reports = _touch()
+
+    def evdev() -> int:
+        dec = EvdevDecoder(PAD)
+        return sum(len(dec.feed(ty, c, v, t)) for ty, c, v, t in events)
+
+    desc = ReportDescriptor.from_bytes(parse_hid_recording(PTP.read_text()).device.descriptor)
+
+    def hidraw() -> int:
+        dec = HidDecoder(desc)
+        return sum(len(dec.feed(r, 0)) for r in reports)
+
+    assert evdev() == hidraw() == TOUCH_FRAMES
+    t_ev = median_time(evdev, repeat=5)
+    t_hid = median_time(hidraw, repeat=5)
+    return [
+        ["touchpad, 2 fingers, evdev decoder: Contacts/s", fmt_rate(TOUCH_FRAMES / t_ev), ""],
+        ["same fingers, hidraw PTP reports: Contacts/s", fmt_rate(TOUCH_FRAMES / t_hid), ""],
+    ]
 
 
 def run() -> str:
@@ -118,4 +186,5 @@ def run() -> str:
         )
     except ImportError:
         rows.append(["peer: PyYAML", "not installed", ""])
+    rows += _touch_rows()
     return table(["what", "rate", "note"], rows)
