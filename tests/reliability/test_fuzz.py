@@ -17,6 +17,7 @@ import os
 import tempfile
 from dataclasses import replace
 from pathlib import Path
+from typing import get_args
 
 import pytest
 from hypothesis import strategies as st
@@ -26,7 +27,7 @@ from trackballd.controller import Pipeline, Pose
 from trackballd.daemon import Daemon
 from trackballd.devices.formats.hidrecorder import parse_hid_recording
 from trackballd.devices.formats.logfile import ControlRecord, PoseRecord, iter_log
-from trackballd.devices.hid.decoder import HidDecoder
+from trackballd.devices.hid.decoder import HidDecoder, HidReading
 from trackballd.devices.hid.descriptor import ReportDescriptor
 from trackballd.devices.readings import (
     AbsolutePosition,
@@ -160,7 +161,8 @@ def test_hid_descriptors_and_reports(tier: str) -> None:
                 assert str(e)
                 continue
             for r in readings:
-                assert isinstance(r, (RelativeMotion, AbsolutePosition, MultiAxis))
+                # (a touchpad's reports give Contacts: HidReading, the decoder's own union)
+                assert isinstance(r, get_args(HidReading))
                 pipelines.feed(r)
 
     run_fuzz(tier, st.tuples(S.hid_descriptors, st.data()), check, "fuzz hid descriptors+reports")
