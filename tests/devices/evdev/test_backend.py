@@ -380,3 +380,73 @@ def test_read_drains_more_than_one_kernel_read() -> None:
     dev.open()
     fake.push(*[(2, 0, 1), (0, 0, 0)] * 500)
     assert sum(r.dx for r in dev.read(1.0)) == 500
+
+
+PAD_CAPS = {
+    1: [272, 325, 330],
+    3: [
+        (0, Abs(0, 0, 1228, 0, 0, 12)),
+        (1, Abs(0, 0, 928, 0, 0, 12)),
+        (0x2F, Abs(0, 0, 4, 0, 0, 0)),
+        (0x35, Abs(0, 0, 1228, 0, 0, 12)),
+        (0x36, Abs(0, 0, 928, 0, 0, 12)),
+        (0x39, Abs(0, 0, 65535, 0, 0, 0)),
+    ],
+}
+
+
+def test_touchpad_contacts_and_slot_state(monkeypatch: pytest.MonkeyPatch) -> None:
+    from trackballd.devices.evdev import backend as B
+    from trackballd.devices.readings import AbsolutePosition, Contacts
+
+    slots = {0x39: (-1, 7, -1, -1, -1), 0x35: (0, 500, 0, 0, 0), 0x36: (0, 400, 0, 0, 0)}
+    calls: list[int] = []
+
+    def gmtslots(fd: int, code: int, n: int) -> tuple[int, ...]:  # EVIOCGMTSLOTS's answer
+        calls.append(code)
+        return slots[code] if code in slots else (0,) * n
+
+    monkeypatch.setattr(B, "read_mt_slots", gmtslots)
+    fake = FakeInputDevice("/dev/input/event7", PAD_CAPS, name="Fake Touchpad")
+    dev = make("evdev:///dev/input/event7", {fake.path: fake})
+    dev.open()
+    assert dev.info.kind == "absolute" and set(calls) == {0x39, 0x35, 0x36}
+    # the finger already down at open (slot 1) moves: a Contacts, not the ABS_X/ABS_Y reading
+    fake.push((3, 0x2F, 1), (3, 0x35, 510), (3, 0, 510), (0, 0, 0))
+    [r] = dev.read(1.0)
+    assert isinstance(r, Contacts) and [(c.slot, c.tracking_id, c.x, c.y) for c in r.contacts] == [
+        (1, 7, 510, 400)
+    ]
+    assert (r.x_max, r.y_max, r.seq) == (1228, 928, 1)
+    # SYN_DROPPED: the slots are read again (the finger lifted, another landed in slot 0)
+    slots = {0x39: (8, -1, -1, -1, -1), 0x35: (20, 0, 0, 0, 0), 0x36: (30, 0, 0, 0, 0)}
+    fake.push((0, 3, 0), (3, 0x35, 1), (0, 0, 0))
+    [r] = dev.read(1.0)
+    assert [(c.slot, c.tracking_id, c.x, c.y) for c in r.contacts] == [(0, 8, 20, 30)]
+    dev.close()
+    # ?multitouch=0: the single-touch reading instead
+    fake = FakeInputDevice("/dev/input/event7", PAD_CAPS, name="Fake Touchpad")
+    dev = make("evdev:///dev/input/event7?multitouch=0", {fake.path: fake})
+    dev.open()
+    fake.push((1, 330, 1), (3, 0x35, 5), (3, 0, 5), (3, 1, 6), (0, 0, 0))
+    [r] = dev.read(1.0)
+    assert isinstance(r, AbsolutePosition) and (r.x, r.y, r.touching) == (5, 6, True)
+    dev.close()
+    with pytest.raises(DeviceError, match="multitouch='maybe': use 1 or 0"):
+        make("evdev:///dev/input/event7?multitouch=maybe", {})
+
+
+def test_a_kernel_refusing_eviocgmtslots_drops_the_contacts_until_they_move() -> None:
+    # the fake's fd is a pipe: the real ioctl fails (ENOTTY) as on a kernel without it
+    fake = FakeInputDevice("/dev/input/event7", PAD_CAPS, name="Fake Touchpad")
+    dev = make("evdev:///dev/input/event7", {fake.path: fake})
+    dev.open()
+    fake.push((3, 0x2F, 0), (3, 0x39, 3), (3, 0x35, 100), (3, 0x36, 50), (0, 0, 0))
+    assert [c.tracking_id for r in dev.read(1.0) for c in r.contacts] == [3]
+    fake.push((0, 3, 0), (0, 0, 0))
+    [gone] = dev.read(1.0)
+    assert gone.contacts == () and dev.decoder is not None and dev.decoder.resyncs == 1
+    fake.push((3, 0x35, 101), (0, 0, 0))
+    [back] = dev.read(1.0)
+    assert [(c.tracking_id, c.x, c.y) for c in back.contacts] == [(3, 101, 50)]
+    dev.close()
