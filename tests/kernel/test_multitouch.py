@@ -236,6 +236,8 @@ def test_evdev_and_hidraw_give_the_same_contacts(touchpad, name: str) -> None:
     got_hid: list[Contacts] = []
     with ev, hid:
         assert hid.entry is not None and hid.entry.path == nodes.hidraw[0]
+        # both say they give Contacts, so the daemon counts a pad's silence as idle
+        assert ev.info.kind == hid.info.kind == "contacts"
         for fingers in frames:
             fw.frame(fingers)
             # one reading a frame on each path (every frame changes every contact)

@@ -337,6 +337,9 @@ def test_a_touchpad_gives_contacts_not_its_single_touch_position() -> None:
         (AbsolutePosition, 7, 8, True, 0),
         (AbsolutePosition, 7, 8, True, 1),
     ]
+    # what the backend's DeviceInfo.kind says (the daemon: a pad's silence is idle)
+    assert EvdevDecoder(PAD).yields_contacts
+    assert not EvdevDecoder(PAD, single_touch=True).yields_contacts
 
 
 def test_mt_slot_values_do_not_leak_into_single_touch_axes() -> None:

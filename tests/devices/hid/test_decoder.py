@@ -239,6 +239,15 @@ def ids(rs):
     return [[(c.slot, c.tracking_id, c.x, c.y) for c in r.contacts] for r in rs]
 
 
+def test_only_multitouch_surfaces_yield_contacts():
+    # the backend's DeviceInfo.kind is "contacts" for these (the daemon: silence is idle)
+    assert decoder_for("descriptors/elan_i2c_touchpad_04f3_3052.rdesc")[0].yields_contacts
+    pad = "recordings/synaptics_touchpad_06cb_7f28_lenovo_legion5.hid"
+    assert decoder_for(pad)[0].yields_contacts
+    mouse = [p for p in (DATA / "descriptors").iterdir() if "m90" in p.name.lower()]
+    assert mouse and not decoder_for(f"descriptors/{mouse[0].name}")[0].yields_contacts
+
+
 def test_elan_hybrid_mode_accumulates_a_frame_over_reports():
     dec, _ = decoder_for("descriptors/elan_i2c_touchpad_04f3_3052.rdesc")
     # one finger: a frame per report

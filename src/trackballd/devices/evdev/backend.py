@@ -301,7 +301,7 @@ class EvdevDevice:
         self._info = DeviceInfo(
             self.device_id,
             caps.name,
-            caps.kind,
+            "contacts" if decoder.yields_contacts else caps.kind,
             vid=caps.vid,
             pid=caps.pid,
             path=path,

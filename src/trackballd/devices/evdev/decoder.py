@@ -129,6 +129,7 @@ class EvdevDecoder:
         self.single_touch = single_touch
         self._mt_a = self.mt_protocol == "A"
         self._contacts_mode = bool(self.mt_protocol) and not single_touch
+        self.yields_contacts = self._contacts_mode
         sl = caps.absinfo.get(C.ABS_MT_SLOT)
         mt_b = self.mt_protocol == "B" and sl is not None
         self._n_slots = min(MAX_SLOTS, max(1, sl.maximum + 1)) if mt_b and sl is not None else 0

@@ -857,6 +857,8 @@ class HidDevice:
         d = decoder.descriptor
         self.read_size = max(64, d.max_input_size)
         kind = decoder.classification.decodable_kind
+        if decoder.yields_contacts:
+            kind = "contacts"  # its readings are Contacts (a touchpad's silence is idle)
         self._info = DeviceInfo(
             self.device_id,
             e.name,

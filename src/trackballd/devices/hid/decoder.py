@@ -436,6 +436,8 @@ class HidDecoder:
                 if p.app_index in absolute:
                     p.axes_absolute = absolute[p.app_index]
         self.classification = self._summarise(apps)
+        # a touchpad at rest sends nothing, like a mouse: the daemon needs to know
+        self.yields_contacts = any(p.multitouch for ps in self._plans.values() for p in ps)
         self.multiaxis_relative = any(
             not all(p.axes_absolute)
             for plans in self._plans.values()
