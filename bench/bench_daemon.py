@@ -28,8 +28,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from bench.common import table
+
+ROOT = Path(__file__).resolve().parent.parent
 
 DURATION_S = 6.0
 
@@ -195,7 +200,8 @@ def daemon_run(
     *,
     daemon_toml: str = "",
     env_extra: dict[str, str] | None = None,
-) -> dict[str, float]:
+    probe: str | None = None,
+) -> dict[str, Any]:
     from trackballd.stream.client import PoseClient
 
     with tempfile.TemporaryDirectory() as d:
@@ -224,9 +230,13 @@ def daemon_run(
         )
         env = dict(os.environ, HOME=d, XDG_CONFIG_HOME=d, **(env_extra or {}))
         log_path = os.path.join(d, "daemon.log")
+        # With `probe`: the same daemon under bench/daemon_probe.py's stage stamps.
+        main = ["-m", "bench.daemon_probe", probe] if probe else ["-m", "trackballd"]
+        if probe:
+            env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "src")])
         with open(log_path, "w") as log_file:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "trackballd", "run", "--config", cfg, "--socket", sock],
+                [sys.executable, *main, "run", "--config", cfg, "--socket", sock],
                 env=env,
                 stderr=log_file,
             )
@@ -253,6 +263,7 @@ def daemon_run(
             cpu0, w0 = _cpu_s(proc.pid), time.monotonic()
             th0 = _thread_cpu_s(proc.pid)
             lat: list[float] = []
+            client_rows: list[tuple[int, int, int]] = []  # pose t_ns, recv returned, pose out
             gaps = 0
             last = None
             t_end = time.monotonic() + duration_s
@@ -260,7 +271,10 @@ def daemon_run(
                 p = c.recv(timeout=1)
                 if p is None:
                     continue
-                lat.append((time.monotonic_ns() - p.t_ns) / 1e3)
+                t_out = time.monotonic_ns()
+                lat.append((t_out - p.t_ns) / 1e3)
+                if probe:
+                    client_rows.append((p.t_ns, int(c._last_rx * 1e9), t_out))
                 if last is not None and p.seq != last + 1:
                     gaps += 1
                 last = p.seq
@@ -299,6 +313,7 @@ def daemon_run(
         "rate": len(lat) / duration_s,
         "taken": taken,
         "dropped": dropped if taken >= 0 else -1,
+        "client_rows": client_rows,
     }
 
 
@@ -388,3 +403,49 @@ def _default_coalesce_us() -> int:
     from trackballd.config.schema import DaemonSection
 
     return DaemonSection().coalesce_us
+
+
+# (name, from column, to column) of the probe's rows; "client_rx" / "client_out" are the
+# client's: its recv returned, the pose in the caller's hand.
+STAGES = [
+    ("device read: wakeup + the read itself (the simulator generates the batch)", 0, 1),
+    ("ReconnectingSource: coalescing bookkeeping, the batch handed on", 1, 2),
+    ("the device thread to `_push_direct` (the generator, the loop in the thread)", 2, 3),
+    ("`_push_direct`: lock, checks", 3, 4),
+    ("`_process`: feed + bookkeeping, every reading of the batch", 4, 5),
+    ("  the same, per reading", -1, -1),
+    ("newest poses to `publish_now`", 5, 6),
+    ("`publish_now`: encode each target's newest pose, offer it to each client", 6, 7),
+    ("`write_now`: the frames to the socket (os.write)", 7, 8),
+    ("os.write returned -> the client's recv returned (kernel, client wakeup)", 8, 11),
+    ("client: decode, the pose in the caller's hand (PoseClient)", 11, 12),
+    ("total, reading stamped -> pose in the client's hand", 0, 12),
+    ("after the write, the device thread: state, recorder, ticks (off the path)", 8, 9),
+]
+
+
+def breakdown(rate_hz: int, duration_s: float, d: str) -> list[list[str]]:
+    """The default configuration's direct path, read-stamped, under the stage probe."""
+    out = os.path.join(d, f"probe{rate_hz}.npy")
+    dm = daemon_run(rate_hz, duration_s, "sim", probe=out)
+    stamps = np.load(out)
+    by_t = {int(r[0]): r for r in stamps}
+    joined = []
+    for t_ns, rx, t_out in dm["client_rows"]:
+        r = by_t.get(t_ns)
+        if r is not None and r[10] > 0 and all(r[1:10]):
+            joined.append([*r[:10], r[10], rx, t_out])
+    rows: list[list[str]] = []
+    if not joined:
+        return rows
+    a = np.array(joined, dtype=np.int64)
+    n = a[:, 10]
+    for name, i, j in STAGES:
+        if i < 0:
+            xs = (a[:, 5] - a[:, 4]) / n / 1e3
+        else:
+            xs = (a[:, j] - a[:, i]) / 1e3
+        p50, p99 = np.percentile(xs, [50, 99])
+        rows.append([f"{rate_hz} Hz", name, f"{p50:.1f}", f"{p99:.1f}"])
+    rows.append([f"{rate_hz} Hz", "readings per batch (median)", f"{np.median(n):.0f}", ""])
+    return rows

@@ -372,3 +372,36 @@ def test_feed_batch_flings_as_feed_does_bit_for_bit(mode):
     for k in range(1, 50):
         pa, pb2 = a.feed(Tick(t_ns=t + k * 7 * MS)), b.feed(Tick(t_ns=t + k * 7 * MS))
         assert [p.rbt for p in pa] == [p.rbt for p in pb2]
+
+
+def _state_by_properties(pl: Pipeline) -> tuple[object, ...]:
+    spin = pl.spin
+    return (
+        pl.target,
+        len(pl.config.objects) + 1,
+        pl.mode(),
+        pl.pivot,
+        0.0 if spin is None else spin.speed,
+        pl.animating,
+    )
+
+
+def test_state_key_is_the_public_properties_through_a_spin_and_a_held_puck():
+    """The daemon's one-call STATE key against the six public reads it replaces."""
+    pl = Pipeline(cfg())
+    seen = [pl.state_key()]
+    assert pl.state_key() == _state_by_properties(pl)
+    t = fling(pl, 1, 2, step=3 * MS)
+    assert pl.state_key() == _state_by_properties(pl) and pl.state_key()[5]
+    seen.append(pl.state_key())
+    pl.navigate("pivot", pivot=(0.0, 1.0, 0.0), t_ns=t)
+    pl.select_target(EYE_TARGET)
+    pl.set_mode("trackball")
+    assert pl.state_key() == _state_by_properties(pl)
+    seen.append(pl.state_key())
+    assert len(set(seen)) == 3  # each change shows in the key
+    puck = Pipeline(replace_mode(puck_cfg(), "arcball"))
+    puck.feed(MultiAxis(0, 0, 0, 0, 0, -175, t_ns=0, device_id="puck"))
+    assert puck.state_key() == _state_by_properties(puck) and puck.state_key()[5]
+    puck.feed(MultiAxis(t_ns=5 * MS, device_id="puck"))
+    assert puck.state_key() == _state_by_properties(puck) and not puck.state_key()[5]

@@ -400,3 +400,50 @@ def test_set_viewport_apply_to_keeps_clip_planes() -> None:
 
     vp = P.SetViewport(1, 1024, 768, 50.0).apply_to(Viewport(z_near=0.5, z_far=50.0))
     assert vp == Viewport(1024, 768, 50.0, 0.5, 50.0)
+
+
+@given(
+    seq=st.integers(0, 2**64 - 1),
+    t_ns=st.integers(-(2**63), 2**63 - 1),
+    target=st.integers(0, 0xFFFF),
+    t=st.tuples(finite, finite, finite),
+    q=st.tuples(finite, finite, finite, finite),
+)
+def test_client_decodes_poses_written_by_numpy(seq, t_ns, target, t, q) -> None:
+    """The decoder's one-unpack fast path against frames laid out by a numpy dtype."""
+    arr = np.zeros(2, dtype=POSE_DTYPE)
+    arr["sync"], arr["type"], arr["len"] = 0xB7, 0x02, 76
+    arr["seq"], arr["t_ns"], arr["device"], arr["target"] = seq, t_ns, 0, target
+    arr["t"], arr["q"] = t, q
+    c = P.ClientConnection()
+    c.receive_data(P.encode_welcome(1, 0, 0) + P.encode_device(0, "dev"))
+    evs = c.receive_data(arr.tobytes())
+    want = Pose(seq, t_ns, "dev", target, RigTForm(t, Quat(*q)))
+    assert evs == [want, want]
+    assert type(evs[0].rbt) is RigTForm and type(evs[0].rbt.r) is Quat
+    assert type(evs[0].rbt.t) is tuple
+
+
+def test_client_decoder_copies_what_it_keeps_from_a_reused_buffer() -> None:
+    """PoseClient reads into one buffer and hands the decoder a view of it: a frame torn
+    across reads must survive the buffer being overwritten by the next read."""
+    c = P.ClientConnection()
+    c.receive_data(P.encode_welcome(1, 0, 0) + P.encode_device(0, "dev"))
+    frames = b"".join(P.encode_pose(i, i, 0, 1, (i, 0, 0), (1, 0, 0, 0)) for i in range(3))
+    buf = bytearray(256)
+    view = memoryview(buf)
+    got: list[object] = []
+    for chunk in (frames[:100], frames[100:170], frames[170:]):  # cuts inside frames 1 and 2
+        buf[: len(chunk)] = chunk
+        got += c.receive_data(view[: len(chunk)])
+        buf[:] = b"\xff" * len(buf)  # the next read overwrites everything
+    assert [p.seq for p in got] == [0, 1, 2]  # type: ignore[attr-defined]
+    assert got[2] == Pose(2, 2, "dev", 1, RigTForm((2.0, 0.0, 0.0)))
+
+
+def test_client_rejects_a_pose_frame_of_the_wrong_size() -> None:
+    c = P.ClientConnection()
+    c.receive_data(P.encode_welcome(1, 0, 0) + P.encode_device(0, "dev"))
+    bad = frame(0x02, P.encode_pose(1, 0, 0, 1, (0, 0, 0), (1, 0, 0, 0))[4:] + b"\0\0\0\0")
+    with pytest.raises(ProtocolError, match="POSE payload is 76 bytes, got 80"):
+        c.receive_data(bad)

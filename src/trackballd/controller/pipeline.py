@@ -50,34 +50,18 @@ from .config import (
 from .inertia import WINDOW_NS, SnapAnimation, Spin, release_spin
 from .manipulator import Action, Manipulator, _Drag, _matrix
 from .nav import VIEW_NAMES, about_point, nearest_axis_aligned, qconj, qmul, rotate, view_pose
-from .pose import EYE_TARGET, Pose
+from .pose import EYE_TARGET, Pose, _set_dev, _set_rbt, _set_seq, _set_t, _set_target
+from .pose import new_pose as _pose
 from .sixdof import shape_axes
 from .sphere import sphere_point
 
 _new = tuple.__new__
 _onew = object.__new__
-# Pose is a frozen slotted dataclass; its generated __init__ costs ~3x the slot
-# setters, and the per-reading budget is a few microseconds.
-_set_seq = Pose.__dict__["seq"].__set__
-_set_t = Pose.__dict__["t_ns"].__set__
-_set_dev = Pose.__dict__["device_id"].__set__
-_set_target = Pose.__dict__["target"].__set__
-_set_rbt = Pose.__dict__["rbt"].__set__
 _RM = RelativeMotion
 _MM_PER_INCH = 25.4
 _TOGGLE_CYCLE: tuple[Mode, ...] = ("arcball", "trackball", "rolling")
 _VIEW_BUTTONS = ("front", "back", "left", "right", "top", "bottom", "iso")
 NAV_ACTIONS = ("snap", "pivot", "stop_spin", "undo", "redo")
-
-
-def _pose(seq: int, t_ns: int, device_id: str, target: int, rbt: RigTForm) -> Pose:
-    p = _onew(Pose)
-    _set_seq(p, seq)
-    _set_t(p, t_ns)
-    _set_dev(p, device_id)
-    _set_target(p, target)
-    _set_rbt(p, rbt)
-    return p
 
 
 def drag_action(buttons: ButtonMap, held: int, always_drag: bool) -> Action | None:
@@ -300,7 +284,25 @@ class Pipeline:
         deflected): while it does, the daemon feeds `Tick`s at its output rate."""
         if self._spin is not None or self._anim is not None:
             return True
-        return any(dev.hold is not None for dev in self._devs.values())
+        for dev in self._devs.values():  # noqa: SIM110  # a loop, not any(): asked per batch
+            if dev.hold is not None:
+                return True
+        return False
+
+    def state_key(self) -> tuple[int, int, Mode, tuple[float, float, float] | None, float, bool]:
+        """(target, targets incl. the eye, mode, pivot, spin speed or 0, animating): what
+        the stream's STATE message carries. The daemon compares it after every batch, so
+        it is one call instead of six property reads."""
+        m = self._m
+        spin = self._spin
+        return (
+            m._target,
+            len(self._config.objects) + 1,
+            self._config.mapping.mode,
+            m._pivot,
+            0.0 if spin is None else spin.speed,
+            self.animating,
+        )
 
     @property
     def spin(self) -> Spin | None:

@@ -472,8 +472,7 @@ class Daemon:
             self._superseded.clear()
             if self.recorder is not None:
                 self._flush_recording()
-            self._publish_state()
-            if self.pipeline.animating and self._tick_handle is None and not self._tick_asked:
+            if self._publish_state() and self._tick_handle is None and not self._tick_asked:
                 # Ticks are timed on the loop: ask it once (a release that starts a spin).
                 self._tick_asked = True
                 loop = self._loop
@@ -510,24 +509,14 @@ class Daemon:
         poses = self.pipeline.poses()
         return [poses[t] for t in range(len(poses))]
 
-    def _publish_state(self) -> None:
-        """Target, mode, pivot and spin to clients when one of them changed."""
-        if self.server is None:
-            return
-        pl = self.pipeline
-        spin = pl.spin
-        key = (
-            pl.target,
-            len(pl.config.objects) + 1,
-            pl.mode(),
-            pl.pivot,
-            0.0 if spin is None else spin.speed,
-            pl.animating,
-        )
-        if key == self._state_key:
-            return
-        self._state_key = key
-        self.server.publish_state(P.State(*key, t_ns=time.monotonic_ns()))
+    def _publish_state(self) -> bool:
+        """Target, mode, pivot and spin to clients when one of them changed. Returns
+        whether the pipeline animates (part of the state; the caller asks next)."""
+        key = self.pipeline.state_key()
+        if key != self._state_key and self.server is not None:
+            self._state_key = key
+            self.server.publish_state(P.State(*key, t_ns=time.monotonic_ns()))
+        return key[5]
 
     def _schedule_tick(self) -> None:
         """Feed a Tick one output period from now while the pipeline animates (only then:

@@ -28,6 +28,9 @@ from ..geometry import RigTForm
 from . import protocol as P
 from .paths import default_socket_path, parse_hostport
 
+# One read takes up to this much (a stalled reader catches up in few reads), into a
+# buffer allocated once: `sock.recv(256 KiB)` allocates and shrinks a 256 KiB bytes
+# per call, measured at ~30 us here against ~5 us for `recv_into` (bench/results/daemon.md).
 _RECV_SIZE = 1 << 18
 _MIN_SILENCE_S = 0.3
 _NO_RETRY = frozenset(
@@ -138,6 +141,8 @@ class PoseClient:
         self._closed_ev = threading.Event()
         self._busy = False  # inside recv(): close() from elsewhere must not free the socket
 
+        self._rbuf = bytearray(_RECV_SIZE)
+        self._rview = memoryview(self._rbuf)
         self._queue: deque[Pose] = deque(maxlen=queue_size)
         self._latest: dict[int, Pose] = {}
         self._status: dict[str, DeviceState] = {}
@@ -290,13 +295,13 @@ class PoseClient:
         if not ready:
             return False
         try:
-            data = sock.recv(_RECV_SIZE)
+            n = sock.recv_into(self._rbuf)
         except (BlockingIOError, InterruptedError, TimeoutError):
             return False
         except OSError as e:
             self._lost(e.strerror or str(e))
             return True
-        if not data:
+        if not n:
             bye = self._goodbye
             self._lost(
                 f"server said goodbye: {bye.text}" if bye else "server closed the connection"
@@ -304,22 +309,27 @@ class PoseClient:
             return True
         self._last_rx = time.monotonic()
         try:
-            events = self._conn.receive_data(data)
+            # The decoder copies what it keeps, so the buffer is free for the next read.
+            events = self._conn.receive_data(self._rview[:n])
         except ProtocolError as e:
             self._lost(str(e))
             raise
+        queue = self._queue
+        latest = self._latest
         for ev in events:
-            self._event(ev)
+            if type(ev) is Pose:  # the stream's bulk: handled here, not in _event
+                self.received += 1
+                latest[ev.target] = ev
+                if len(queue) == queue.maxlen:
+                    self.overflowed += 1
+                queue.append(ev)
+            else:
+                self._event(ev)
         return True
 
     def _event(self, ev: P.ClientEvent) -> None:
-        if isinstance(ev, Pose):
-            self.received += 1
-            self._latest[ev.target] = ev
-            if len(self._queue) == self._queue.maxlen:
-                self.overflowed += 1
-            self._queue.append(ev)
-        elif isinstance(ev, P.StatusEvent):
+        """Everything but poses (`_pump` queues those itself)."""
+        if isinstance(ev, P.StatusEvent):
             st = DeviceState(ev.device, ev.status, ev.detail, ev.t_ns)
             self._status[ev.device] = st
             if self.on_status is not None:
@@ -412,6 +422,9 @@ class PoseClient:
         None on timeout or when the stream ended (server goodbye without
         `reconnect`, or `close()`).
         """
+        queue = self._queue
+        if queue and not self._errors and not self._closed:
+            return queue.popleft()  # what _recv would return first, without its checks
         self._busy = True
         try:
             return self._recv(timeout)

@@ -21,6 +21,7 @@ from enum import IntEnum
 from typing import Final
 
 from ..controller import MODES, Mode, Pose, Viewport
+from ..controller.pose import new_pose
 from ..errors import ProtocolError
 from ..geometry import Quat, RigTForm
 
@@ -146,6 +147,14 @@ _SUBSCRIBE = struct.Struct("<IIQ")  # id, max rate Hz (0 = unlimited), target ma
 _NAVIGATE = struct.Struct("<IBB2x3d")  # id, action, view, reserved, pivot x y z
 
 POSE_FRAME_SIZE: Final = _POSE_FRAME.size  # 80
+# The per-pose paths (the server's publish, the client's decode) use these bound
+# methods and plain ints: an attribute lookup or an IntEnum member costs more than the
+# packing itself once the caches are cold, as they are at 1 kHz.
+_pack_pose_frame: Final = _POSE_FRAME.pack
+_unpack_pose_frame: Final = _POSE_FRAME.unpack_from
+_POSE_TYPE: Final = 0x02
+_POSE_LEN: Final = _POSE.size  # 76
+_new = tuple.__new__
 VIEWPORT_HAS_EYE: Final = 0x1
 
 _FIXED_CONTROL_SIZES: Final = {
@@ -402,7 +411,7 @@ def encode_pose(
 ) -> bytes:
     """One 80-byte POSE frame. Raises ValueError for values that do not fit the layout."""
     try:
-        return _POSE_FRAME.pack(SYNC, MsgType.POSE, _POSE.size, seq, t_ns, device, target, *t, *q)
+        return _pack_pose_frame(SYNC, _POSE_TYPE, _POSE_LEN, seq, t_ns, device, target, *t, *q)
     except struct.error as e:
         raise ValueError(
             f"pose not encodable (seq u64, t_ns i64, device u16, target u16, 3+4 floats): {e}"
@@ -412,6 +421,9 @@ def encode_pose(
 def encode_pose_of(p: Pose, device: int) -> bytes:
     t, q = p.rbt
     return encode_pose(p.seq, p.t_ns, device, p.target, t, q)
+
+
+assert MsgType.POSE == _POSE_TYPE and POSE_FRAME_SIZE == HEADER_SIZE + _POSE_LEN
 
 
 def encode_device(index: int, name: str) -> bytes:
@@ -787,16 +799,46 @@ class ClientConnection:
         self.opened = False
         self.skipped = 0
 
-    def receive_data(self, data: bytes) -> list[ClientEvent]:
+    def receive_data(self, data: bytes | bytearray | memoryview) -> list[ClientEvent]:
+        """Events for `data` (and what earlier calls held back); copies what it keeps."""
         buf = self._buf
-        buf += data
+        # Parse `data` in place when nothing is held back (the usual case: whole frames
+        # per read); only a torn frame's head is copied, to wait for its tail.
+        if buf:
+            buf += data
+            src: bytes | bytearray | memoryview = buf
+        else:
+            src = data
         out: list[ClientEvent] = []
         pos = 0
-        n = len(buf)
+        n = len(src)
         unpack_header = HEADER.unpack_from
+        devices = self.devices
+        append = out.append
         try:
             while n - pos >= HEADER_SIZE:
-                sync, mtype, length = unpack_header(buf, pos)
+                if src[pos + 1] == _POSE_TYPE and self.opened and n - pos >= POSE_FRAME_SIZE:
+                    # One unpack for the whole frame, the Pose built without its
+                    # dataclass __init__ (values from struct are already floats and ints).
+                    sync, _, length, seq, t_ns, dev, target, tx, ty, tz, w, x, y, z = (
+                        _unpack_pose_frame(src, pos)
+                    )
+                    if sync == SYNC and length == _POSE_LEN:
+                        name = devices.get(dev)
+                        if name is None:
+                            raise ProtocolError(f"pose names device {dev}, never announced")
+                        append(
+                            new_pose(
+                                seq,
+                                t_ns,
+                                name,
+                                target,
+                                _new(RigTForm, ((tx, ty, tz), _new(Quat, (w, x, y, z)))),
+                            )
+                        )
+                        pos += POSE_FRAME_SIZE
+                        continue
+                sync, mtype, length = unpack_header(src, pos)
                 if sync != SYNC:
                     raise ProtocolError(
                         f"bad sync byte 0x{sync:02x} from the server; is this a trackballd socket?"
@@ -806,25 +848,17 @@ class ClientConnection:
                 end = pos + HEADER_SIZE + length
                 if end > n:
                     break
-                if mtype == MsgType.POSE and self.opened:
-                    if length != _POSE.size:
-                        raise ProtocolError(f"POSE payload is {_POSE.size} bytes, got {length}")
-                    seq, t_ns, dev, target, tx, ty, tz, w, x, y, z = _POSE.unpack_from(
-                        buf, pos + HEADER_SIZE
-                    )
-                    name = self.devices.get(dev)
-                    if name is None:
-                        raise ProtocolError(f"pose names device {dev}, never announced")
-                    out.append(
-                        Pose(seq, t_ns, name, target, RigTForm((tx, ty, tz), Quat(w, x, y, z)))
-                    )
-                else:
-                    ev = self._other(mtype, bytes(buf[pos + HEADER_SIZE : end]))
-                    if ev is not None:
-                        out.append(ev)
+                if mtype == _POSE_TYPE and self.opened:
+                    raise ProtocolError(f"POSE payload is {_POSE_LEN} bytes, got {length}")
+                ev = self._other(mtype, bytes(src[pos + HEADER_SIZE : end]))
+                if ev is not None:
+                    append(ev)
                 pos = end
         finally:
-            del buf[:pos]
+            if src is buf:
+                del buf[:pos]
+            elif pos < n:
+                buf += memoryview(data)[pos:]
         return out
 
     def _other(self, mtype: int, p: bytes) -> ClientEvent | None:

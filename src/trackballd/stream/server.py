@@ -101,6 +101,7 @@ class _Client(asyncio.Protocol):
         self.superseded = 0
         self.errors_sent = 0
         self.subscription = P.Subscribe(0)
+        self.filtered = False  # the subscription names targets (else `wants` is always True)
         self.min_interval = 0.0
         self.next_send = 0.0
         self.timer: asyncio.TimerHandle | None = None
@@ -192,7 +193,7 @@ class _Client(asyncio.Protocol):
 
         `superseded`: older poses of this target the publisher already dropped for it.
         """
-        if not self.subscription.wants(target):
+        if self.filtered and not self.subscription.wants(target):
             return
         pending = self.pending
         if pending.pop(target, None) is not None:
@@ -231,18 +232,22 @@ class _Client(asyncio.Protocol):
         ):
             self.server._dirty()
             return
-        parts: list[bytes] = []
-        if self.reliable:
-            parts.extend(self.reliable)
-            self.reliable.clear()
-        if self.heartbeat is not None:
-            parts.append(self.heartbeat)
-            self.heartbeat = None
         frames = self.pending
-        parts.extend(frames.values())
+        reliable = self.reliable
+        if reliable or self.heartbeat is not None:
+            parts = list(reliable)
+            reliable.clear()
+            if self.heartbeat is not None:
+                parts.append(self.heartbeat)
+                self.heartbeat = None
+            parts.extend(frames.values())
+            count = len(parts)
+            data = b"".join(parts)
+        else:  # the usual case: poses only, often one
+            count = len(frames)
+            data = b"".join(frames.values()) if count > 1 else next(iter(frames.values()))
         frames.clear()
-        self.frames_sent += len(parts)
-        data = parts[0] if len(parts) == 1 else b"".join(parts)
+        self.frames_sent += count
         try:
             n = os.write(self.fd, data)
         except (BlockingIOError, InterruptedError):
@@ -295,6 +300,7 @@ class _Client(asyncio.Protocol):
 
     def _subscribe(self, sub: P.Subscribe) -> None:
         self.subscription = sub
+        self.filtered = sub.target_mask != 0
         self.min_interval = 1.0 / sub.max_rate_hz if sub.max_rate_hz else 0.0
         self.next_send = 0.0
         for target in [t for t in self.pending if not sub.wants(t)]:
@@ -557,8 +563,8 @@ class PoseServer:
         if idx is None:
             idx = self._add_device(pose.device_id)
         t, q = pose.rbt
-        frame = P.encode_pose(pose.seq, pose.t_ns, idx, pose.target, t, q)
         target = pose.target
+        frame = P.encode_pose(pose.seq, pose.t_ns, idx, target, t, q)
         last = self._last_pose
         last.pop(target, None)
         last[target] = frame
