@@ -441,10 +441,7 @@ def breakdown(rate_hz: int, duration_s: float, d: str) -> list[list[str]]:
     a = np.array(joined, dtype=np.int64)
     n = a[:, 10]
     for name, i, j in STAGES:
-        if i < 0:
-            xs = (a[:, 5] - a[:, 4]) / n / 1e3
-        else:
-            xs = (a[:, j] - a[:, i]) / 1e3
+        xs = ((a[:, 5] - a[:, 4]) / n if i < 0 else a[:, j] - a[:, i]) / 1e3
         p50, p99 = np.percentile(xs, [50, 99])
         rows.append([f"{rate_hz} Hz", name, f"{p50:.1f}", f"{p99:.1f}"])
     rows.append([f"{rate_hz} Hz", "readings per batch (median)", f"{np.median(n):.0f}", ""])
