@@ -318,15 +318,24 @@ def daemon_run(
 
 
 # Our own peers, same run: the path before the direct one (every batch through the
-# event loop), and the direct path without the coalescing window (every read at once).
-PEERS = [
-    (
-        "simulated, read-stamped, loop path (TRACKBALLD_DIRECT_PATH=0)",
-        "sim",
-        {"env_extra": {"TRACKBALLD_DIRECT_PATH": "0"}},
-    ),
-    ("simulated, read-stamped, coalesce_us = 0", "sim", {"daemon_toml": "coalesce_us = 0"}),
-]
+# event loop), and the direct path with other coalescing windows (0: every read at once):
+# the trade-off the default `daemon.coalesce_us` is chosen from.
+SWEEP_US = (0, 250, 500, 1000)
+
+
+def peers() -> list[tuple[str, str, dict[str, Any]]]:
+    out: list[tuple[str, str, dict[str, Any]]] = [
+        (
+            "simulated, read-stamped, loop path (TRACKBALLD_DIRECT_PATH=0)",
+            "sim",
+            {"env_extra": {"TRACKBALLD_DIRECT_PATH": "0"}},
+        )
+    ]
+    for us in SWEEP_US:
+        if us != _default_coalesce_us():
+            label = f"simulated, read-stamped, coalesce_us = {us}"
+            out.append((label, "sim", {"daemon_toml": f"coalesce_us = {us}"}))
+    return out
 
 
 def run() -> str:
@@ -337,9 +346,9 @@ def run() -> str:
         b50, b99 = statistics.median(bare), _pct(bare, 99)
         for label, device, kw in [
             *((lbl, dev, {}) for dev, lbl in DEVICES.items()),
-            *PEERS,
+            *peers(),
         ]:
-            dm = daemon_run(rate, DURATION_S, device, **kw)  # type: ignore[arg-type]
+            dm = daemon_run(rate, DURATION_S, device, **kw)
             rows.append(
                 [
                     label,
@@ -354,9 +363,12 @@ def run() -> str:
                     f"{dm['cpu']:.1f} % (loop {dm['loop_cpu']:.1f} %, device thread "
                     f"{dm['dev_cpu']:.1f} %)",
                     f"{bare_cpu:.1f} %",
+                    f"{dm['cpu'] / bare_cpu:.2f}x",
                     f"{dm['rss']:.0f} MB",
                 ]
             )
+    with tempfile.TemporaryDirectory() as d:
+        stages = [row for rate in (1000, 8000) for row in breakdown(rate, DURATION_S, d)]
     return (
         "Device thread -> pipeline -> Unix socket -> PoseClient, real daemon "
         f"subprocess with its default configuration (coalescing window "
@@ -392,10 +404,19 @@ def run() -> str:
                 "readings taken / dropped",
                 "daemon CPU (one core)",
                 "bare CPU",
+                "CPU ratio",
                 "daemon RSS",
             ],
             rows,
         )
+        + "\n\n### Breakdown\n\n"
+        "Where one pose's time goes on the direct path, default configuration, the "
+        "read-stamped simulator, a separate run of the same daemon under "
+        "`bench/daemon_probe.py` (a `monotonic_ns` stamp as each stage begins and ends; "
+        "the wrappers cost ~1 us each, so these rows are a breakdown, not the figures "
+        "above). One row per pose the client received, joined to the batch that made it "
+        "by its `t_ns`. Per-stage medians do not add up to the total's median.\n\n"
+        + table(["rate", "stage", "p50 us", "p99 us"], stages)
     )
 
 

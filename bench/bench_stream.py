@@ -8,8 +8,9 @@ pending report). Each tick is stamped with `time.monotonic_ns()`.
   blocking Unix stream socket; the client process does blocking `recv` +
   `struct.unpack`.
 * PoseServer: the producer hands each wakeup's ticks to the event loop with
-  `call_soon_threadsafe`; the loop `publish`es them (latest wins per target);
-  the client process iterates a `PoseClient`.
+  `call_soon_threadsafe`; the loop `publish`es them (latest wins per target)
+  and `flush`es, as the daemon's loop path does; the client process iterates a
+  `PoseClient`.
 
 The client runs in its own process (no GIL sharing with the server) and
 records, per pose, its receive time on the same monotonic clock. Reported:
@@ -154,6 +155,7 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
         for seq, tick_ns in batch:
             published[seq] = time.monotonic_ns()
             server.publish(Pose(seq, tick_ns, "bench", 1, ident))
+        server.flush()  # as the daemon's drain does: written now, not a loop turn later
 
     def publish_now(batch: list[tuple[int, int]]) -> None:
         t = time.monotonic_ns()
@@ -212,6 +214,7 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
                 a = now()
                 server.publish(Pose(seq, tick_ns, "bench", 1, ident))
                 stamps[seq] = [tick_ns, a, now()]
+            server.flush()
 
         n = _produce(
             rate,
@@ -234,7 +237,7 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
     stages = [
         ("device thread -> loop callback (call_soon_threadsafe, loop wakeup)", 0, 1),
         ("publish(): encode the frame, offer it to each client", 1, 2),
-        ("publish -> write: the rest of the loop turn until the flush", 2, 3),
+        ("publish -> write: the rest of the batch until the flush", 2, 3),
         ("flush: join + transport.write (the send syscall; may include the client's wakeup)", 3, 4),
         ("write called -> client's recv returned (send, kernel, client wakeup)", 3, 5),
         ("client: decode the frame, hand the pose out", 5, 6),
@@ -250,6 +253,36 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
 def _pcts(lat_ns: np.ndarray) -> tuple[float, float]:
     p50, p99 = np.percentile(lat_ns, [50, 99])
     return float(p50) / 1e3, float(p99) / 1e3
+
+
+def _thread_wake(rate: int) -> tuple[float, float]:
+    """The floor under any thread -> thread hand-off here: the producer's ticks as 8-byte
+    stamps through a pipe to a thread blocked in `os.read`, same process (so the GIL
+    changes hands too, as it must for the loop). p50 / p99 us."""
+    r, w = os.pipe()
+    lat: list[int] = []
+
+    def reader() -> None:
+        while True:
+            data = os.read(r, 8)
+            t = time.monotonic_ns()
+            (t0,) = struct.unpack("<q", data)
+            if t0 == 0:
+                return
+            lat.append(t - t0)
+
+    th = threading.Thread(target=reader)
+    th.start()
+
+    def emit(batch: list[tuple[int, int]]) -> None:
+        os.write(w, struct.pack("<q", batch[-1][1]))
+
+    _produce(rate, emit, time.monotonic() + DURATION_S)
+    os.write(w, struct.pack("<q", 0))
+    th.join(10)
+    os.close(r)
+    os.close(w)
+    return _pcts(np.array(lat[int(WARMUP_S * rate) :], dtype=np.int64))
 
 
 def _trim(rows: np.ndarray, n: int, rate: int) -> np.ndarray:
@@ -314,6 +347,13 @@ def run() -> str:
                     "  of which thread -> loop hand-off",
                     f"{h50:.1f}",
                     f"{h99:.1f}",
+                    "",
+                    "",
+                ],
+                [
+                    f"{rate} Hz",
+                    "  floor: thread -> thread wakeup (pipe os.write -> blocked os.read)",
+                    *(f"{x:.1f}" for x in _thread_wake(rate)),
                     "",
                     "",
                 ],
