@@ -6,7 +6,7 @@
   glReadPixels" reads every frame back, the headless `render` path. Closed
   meshes are drawn with back faces culled, which halves llvmpipe's triangle
   setup (about 10 ms -> 6 ms a frame for the torus).
-* pose age: poses produced at 125 Hz (a USB mouse's rate) by a thread, the
+* pose age: poses produced at 125 Hz (a USB mouse's rate) and 1 kHz by a thread, the
   renderer drawing the newest one at a 60 fps cap like the window does; age
   = frame finished - pose stamped (both time.monotonic_ns), through the real
   stream (PoseServer -> PoseClient over a Unix socket).
@@ -104,8 +104,12 @@ def bench_fps() -> list[list[object]]:
     return rows
 
 
-def bench_pose_age() -> tuple[str, list[float], list[float]]:
-    """Poses published at 125 Hz by a real PoseServer; a 60 fps-capped loop draws the newest."""
+POSE_RATES = (125, 1000)  # a USB mouse's report rate, a gaming mouse's
+
+
+def bench_pose_age(rate_hz: int = 125) -> tuple[str, list[float], list[float]]:
+    """Poses published at `rate_hz` by a real PoseServer; a 60 fps-capped loop draws the
+    newest."""
     import asyncio
     import os
 
@@ -127,7 +131,7 @@ def bench_pose_age() -> tuple[str, list[float], list[float]]:
         while True:
             i += 1
             server.publish(Pose(i, time.monotonic_ns(), "bench", 1, _rotating(i)))
-            await asyncio.sleep(1 / 125)
+            await asyncio.sleep(1 / rate_hz)
 
     asyncio.run_coroutine_threadsafe(server.start(), loop).result(5)
     task = asyncio.run_coroutine_threadsafe(produce(), loop)
@@ -164,7 +168,12 @@ def bench_pose_age() -> tuple[str, list[float], list[float]]:
     return "PoseServer -> PoseClient over a Unix socket", ages, latched
 
 
+def _pct_ms(xs: list[float], k: int) -> str:
+    return f"{statistics.quantiles(xs, n=100)[k - 1]:.2f} ms"
+
+
 def run() -> str:
+    p = _pct_ms
     rows = bench_fps()
     out = [
         "Mesa llvmpipe through EGL (moderngl standalone context), one object, grid, "
@@ -173,28 +182,30 @@ def run() -> str:
         table(["mesh", "size", "per frame", "fps (median)", "fps (best)", "best frame"], rows),
         "",
     ]
-    how, ages, latched = bench_pose_age()
-    if ages:
-
-        def p(xs: list[float], k: int) -> str:
-            return f"{statistics.quantiles(xs, n=100)[k - 1]:.2f} ms"
-
+    age_rows = []
+    how = ""
+    frames = []
+    for rate in POSE_RATES:
+        how, ages, latched = bench_pose_age(rate)
+        if not ages:
+            continue
         draw = [a - b for a, b in zip(ages, latched, strict=True)]
+        frames.append(f"{len(ages)} at {rate} Hz")
+        age_rows += [
+            [f"{rate} Hz", "at the latch (sampled for drawing)", p(latched, 50), p(latched, 99)],
+            [f"{rate} Hz", "at draw, frame finished (glFinish)", p(ages, 50), p(ages, 99)],
+            [f"{rate} Hz", "  of which the draw itself", p(draw, 50), p(draw, 99)],
+        ]
+    if age_rows:
         out += [
-            f"Pose age (1280x720 cube scene, 60 fps cap, poses at 125 Hz, {how}; the newest "
-            f"pose sampled right before the frame's draw calls, as `ViewerWindow.frame` "
-            f"does), {len(ages)} frames:",
+            f"Pose age (1280x720 cube scene, 60 fps cap, {how}; the newest pose sampled "
+            "right before the frame's draw calls, as `ViewerWindow.frame` does: late "
+            f"latching), frames: {', '.join(frames)}:",
             "",
-            table(
-                ["pose age", "p50", "p99"],
-                [
-                    ["at the latch (sampled for drawing)", p(latched, 50), p(latched, 99)],
-                    ["at draw, frame finished (glFinish)", p(ages, 50), p(ages, 99)],
-                    ["  of which the draw itself", p(draw, 50), p(draw, 99)],
-                ],
-            ),
+            table(["poses", "pose age", "p50", "p99"], age_rows),
             "",
-            "At the latch a pose is 0 to 8 ms old (poses every 8 ms, frames every 16.7): "
-            "half a pose period plus the stream's latency; the rest is llvmpipe drawing.",
+            "At the latch a pose is 0 to one pose period old (8 ms at 125 Hz, 1 ms at "
+            "1 kHz; frames every 16.7 ms) plus the stream's latency; the rest is llvmpipe "
+            "drawing.",
         ]
     return "\n".join(out)

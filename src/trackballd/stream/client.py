@@ -30,7 +30,7 @@ from .paths import default_socket_path, parse_hostport
 
 # One read takes up to this much (a stalled reader catches up in few reads), into a
 # buffer allocated once: `sock.recv(256 KiB)` allocates and shrinks a 256 KiB bytes
-# per call, measured at ~30 us here against ~5 us for `recv_into` (bench/results/daemon.md).
+# per call: ~30 us against ~5 us for `recv_into` (80-byte reads over a socketpair, this VM).
 _RECV_SIZE = 1 << 18
 _MIN_SILENCE_S = 0.3
 _NO_RETRY = frozenset(
