@@ -282,7 +282,7 @@ def test_read_stamps_are_the_read_time_and_the_readings_are_the_same() -> None:
 
     sched, read = run("schedule"), run("read")
     for (a, _), (b, now) in zip(sched, read, strict=True):
-        assert [r.t_ns for r in b] == [now] * len(b)  # one stamp: when read() took them
+        assert [r.t_ns for r in b] == [now] * len(b)  # one stamp: when read() had them
         assert len(a) == len(b) > 0
         assert [(r.dx, r.dy, r.buttons, r.seq) for r in a] == [
             (r.dx, r.dy, r.buttons, r.seq) for r in b

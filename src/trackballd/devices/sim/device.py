@@ -148,8 +148,6 @@ class _Engine:
         self._windows = [w for w in self._windows if w[0] > 0]
         self._accumulate = kind != "absolute"
         self._corrupting = faults.garbage > 0 or faults.extreme > 0
-        # Set by a stamp="read" device for each read: the time every reading gets.
-        self.read_stamp: int | None = None
         self._edge_cache = (0, -1)  # (after, next edge after it): empty to start
 
     # -- schedule ----------------------------------------------------------
@@ -285,7 +283,7 @@ class _Engine:
         else:
             x, y = round(f.x), round(f.y)
         cur = (x, y, round(f.wheel), round(f.hwheel))
-        t_ns = self.t0 + tau if self.read_stamp is None else self.read_stamp
+        t_ns = self.t0 + tau
         prev, b = self._prev, f.buttons
         if prev is not None and b == self._prev_buttons:
             # _emit_pattern's common case, inline: this runs 8000 times a second.
@@ -319,7 +317,7 @@ class _Engine:
             round(_clamp(c + (f.x + self._noise()) * ABS_UNITS_PER_PX, 0, ABS_MAX)),
             round(_clamp(c + (f.y + self._noise()) * ABS_UNITS_PER_PX, 0, ABS_MAX)),
         )
-        t_ns = self.t0 + tau if self.read_stamp is None else self.read_stamp
+        t_ns = self.t0 + tau
 
         def make(cc: tuple[int, ...], _p: tuple[int, ...], b: int) -> Reading:
             touching = bool(b & 1)
@@ -353,7 +351,7 @@ class _Engine:
         fs = MULTI_FULL_SCALE
         cur = tuple(round(_clamp(v + self._noise(), -fs, fs)) for v in axes)
         buttons = 0 if f.drag else f.buttons
-        t_ns = self.t0 + tau if self.read_stamp is None else self.read_stamp
+        t_ns = self.t0 + tau
 
         def make(c: tuple[int, ...], _p: tuple[int, ...], b: int) -> Reading:
             tx, ty, tz, rx, ry, rz = c
@@ -550,10 +548,13 @@ class SimulatedDevice:
             before = eng.skipped_ns
             eng.skip_to(now - self.max_backlog_ns)
             self._log_skip(eng.skipped_ns - before, now)
-        if self.stamp == "read":
-            # One stamp for all a read takes, as a backend stamps the reports it drained.
-            eng.read_stamp = eng.t0 + now
         out, lost = eng.advance(now)
+        if self.stamp == "read" and out:
+            # One stamp for all a read takes, taken when they are in hand, as a backend
+            # stamps the reports it drained when the read returns: making a reading is the
+            # device's part, which real hardware does before its report arrives.
+            t_read = self.clock.monotonic_ns()
+            out = [r if isinstance(r, DeviceStatus) else replace(r, t_ns=t_read) for r in out]
         if lost is not None:
             ms = (lost.until_ns - lost.at_ns) / 1e6
             msg = f"{self.device_id}: unplugged (fault injection) for {ms:.0f} ms"
