@@ -175,8 +175,14 @@ def test_control_messages_are_size_capped(daemon: DaemonFactory) -> None:
 FORBIDDEN_CALLS = {"eval", "exec", "compile", "__import__", "input"}
 FORBIDDEN_MODULES = {"pickle", "cPickle", "dill", "marshal", "shelve", "yaml", "jsonpickle"}
 # importlib.import_module only where the name comes from a fixed table in the same file:
-# the CLI's COMMANDS, the device URL schemes' BACKENDS, the viewer's lazy _EXPORTS.
-IMPORT_MODULE_ALLOWED = {"cli/main.py", "devices/urls.py", "viewer/__init__.py"}
+# the CLI's COMMANDS, the device URL schemes' BACKENDS, the viewer's lazy _EXPORTS, the
+# moved modules' MOVED.
+IMPORT_MODULE_ALLOWED = {
+    "cli/main.py",
+    "devices/urls.py",
+    "viewer/__init__.py",
+    "devices/_moved.py",
+}
 
 
 def scan_source(code: str, rel: str) -> list[str]:
