@@ -410,7 +410,7 @@ def test_touchpad_contacts_and_slot_state(monkeypatch: pytest.MonkeyPatch) -> No
     fake = FakeInputDevice("/dev/input/event7", PAD_CAPS, name="Fake Touchpad")
     dev = make("evdev:///dev/input/event7", {fake.path: fake})
     dev.open()
-    assert dev.info.kind == "absolute" and set(calls) == {0x39, 0x35, 0x36}
+    assert dev.info.kind == "contacts" and set(calls) == {0x39, 0x35, 0x36}
     # the finger already down at open (slot 1) moves: a Contacts, not the ABS_X/ABS_Y reading
     fake.push((3, 0x2F, 1), (3, 0x35, 510), (3, 0, 510), (0, 0, 0))
     [r] = dev.read(1.0)

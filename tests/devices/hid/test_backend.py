@@ -63,7 +63,9 @@ def test_open_by_vid_pid_drains_and_sums_all_pending_reports():
     api = FakeApi([dev])
     d = B.device_from_url(parse_device_url("hid://1130:3101"), "anton", api=api, clock=FakeClock())
     d.open()
-    assert d.info.name == "Maker Anton Touch Pad" and d.info.kind == "absolute"
+    assert (
+        d.info.name == "Maker Anton Touch Pad" and d.info.kind == "contacts"
+    )  # its readings are Contacts
     assert d.descriptor_source == "hidapi"
     dev.queue_all()  # a slow reader: all 124 reports are waiting
     out = d.read(0.1)
@@ -227,7 +229,7 @@ def test_descriptor_from_sysfs_then_boot_fallback(tmp_path):
     api = FakeApi([dev])
     d = B.HidDevice(B.Selector(path="/dev/hidraw3"), "s", api=api, sysfs_root=str(tmp_path))
     d.open()
-    assert d.descriptor_source == "sysfs" and d.info.kind == "absolute"
+    assert d.descriptor_source == "sysfs" and d.info.kind == "contacts"
     d.close()
     # No descriptor anywhere: even a mouse is refused (it is in report protocol) ...
     sel = B.Selector(path="/dev/hidraw3")
