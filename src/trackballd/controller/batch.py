@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import mmap
+from bisect import bisect_left
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -183,6 +184,31 @@ def _qmul(
     )
 
 
+def _qmul_into(
+    o: F64, aw: Any, ax: Any, ay: Any, az: Any, bw: Any, bx: Any, by: Any, bz: Any, t: F64
+) -> None:
+    """o[:, 0..3] = a b (Hamilton), in `_qmul`'s order of operations, without temporaries
+    (`t`: scratch of o's length, none of the inputs)."""
+    mul = np.multiply
+    w, x, y, z = o[:, 0], o[:, 1], o[:, 2], o[:, 3]
+    mul(aw, bw, out=w)
+    w -= mul(ax, bx, out=t)
+    w -= mul(ay, by, out=t)
+    w -= mul(az, bz, out=t)
+    mul(aw, bx, out=x)
+    x += mul(bw, ax, out=t)
+    x += mul(ay, bz, out=t)
+    x -= mul(az, by, out=t)
+    mul(aw, by, out=y)
+    y += mul(bw, ay, out=t)
+    y += mul(az, bx, out=t)
+    y -= mul(ax, bz, out=t)
+    mul(aw, bz, out=z)
+    z += mul(bw, az, out=t)
+    z += mul(ax, by, out=t)
+    z -= mul(ay, bx, out=t)
+
+
 def prefix_products(
     qw: F64, qx: F64, qy: F64, qz: F64, init: Sequence[float]
 ) -> tuple[F64, F64, F64, F64]:
@@ -329,16 +355,16 @@ class _Run:
         np.cumsum(dy, out=self.cy[1:])
         self.moving = (dx != 0) | (dy != 0)
         self.t_ns = batch.t_ns[c0:c1]
-        self.z: NDArray[np.complex128] | None = None
+        self.lens: list[float] | None = None
 
-    def path(self, sx: float, sy: float) -> NDArray[np.complex128]:
-        """The un-anchored cursor path sx cx + i sy cy (for locating rim crossings only)."""
-        if self.z is None:
-            z = np.empty(len(self.cx), np.complex128)
-            z.real = sx * self.cx
-            z.imag = sy * self.cy
-            self.z = z
-        return self.z
+    def lengths(self, sx: float, sy: float) -> list[float]:
+        """The cursor's path length after k readings (k = 0..n), scaled by the gains."""
+        if self.lens is None:
+            a = np.empty(len(self.cx))
+            a[0] = 0.0
+            np.cumsum(np.hypot(sx * self.dx, sy * self.dy), out=a[1:])
+            self.lens = a.tolist()
+        return self.lens
 
     def reading(self, j: int) -> RelativeMotion:
         return self.batch.reading(self.c0 + j)
@@ -545,56 +571,59 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     """Free arcball / trackball drag of a relative device, with re-anchoring."""
     cx, cy = run.cx, run.cy
     sx, sy, r2 = dev.sx, dev.sy, d.r2
-    # a crossing is located on the un-anchored path (cheap, a few ulp of |path| off)
-    # and then decided with the exact formula feed uses: u + s * (integer counts)
-    zpath = run.path(sx, sy)
-    r_find = d.radius - (1e-6 + 1e-12 * float(np.abs(zpath[[0, -1]]).max()))
+    # A crossing is the first reading whose cursor u + s * (integer counts), feed's exact
+    # formula, leaves the sphere. The path length L bounds how far the cursor can have
+    # moved (|o_k - o_m| <= L_k - L_m), so from a cursor at distance D inside the rim
+    # every position before the first with L_k >= L_m + D is inside: the search jumps
+    # there (bisect) and tests it exactly; a few jumps per re-anchoring, none missed.
+    # The margin covers the rounding of L and of |o_m|.
+    lens = run.lengths(sx, sy)
+    rad = d.radius
+    margin = 1e-6 + 1e-11 * lens[-1] + 1e-12 * rad
     ux, uy = dev.ux, dev.uy
-    bx = cx.item(i0) - dev.nx
-    by = cy.item(i0) - dev.ny
-    seg_start = [i0]
-    seg_u = [(ux, uy)]
-    seg_base = [(bx, by)]
-    seg_b = [d.b]
-    seg_m9 = [d.m9]
-    p = i0
-    width = 256
-    last = i0
     cxi = cx.item
     cyi = cy.item
+    bx = cxi(i0) - dev.nx
+    by = cyi(i0) - dev.ny
+    seg_start = [i0]
+    seg_ux = [ux]
+    seg_uy = [uy]
+    seg_bx = [bx]
+    seg_by = [by]
+    seg_b = [d.b]
+    seg_m9 = [d.m9]
     reanchor = pl._reanchor
-    anchor = complex(sx * bx - ux, sy * by - uy)
-    while p < i1:
-        e = min(p + width, i1)
-        far = abs(zpath[p + 1 : e + 1] - anchor) > r_find
-        k = far.argmax()
-        if not far[k]:
-            p = e
-            width *= 2
+    sqrt = math.sqrt
+    pos = i0
+    omx = ux + sx * (cxi(pos) - bx)
+    omy = uy + sy * (cyi(pos) - by)
+    hi = i1 + 1
+    while True:
+        k = bisect_left(lens, lens[pos] + (rad - sqrt(omx * omx + omy * omy) - margin), pos + 1, hi)
+        if k == hi:
+            break  # the rest of the span stays inside
+        oxk = ux + sx * (cxi(k) - bx)
+        oyk = uy + sy * (cyi(k) - by)
+        if oxk * oxk + oyk * oyk <= r2:
+            pos, omx, omy = k, oxk, oyk  # near the rim but inside: not a crossing
             continue
-        j = p + int(k)
-        oxj = ux + sx * (cxi(j + 1) - bx)
-        oyj = uy + sy * (cyi(j + 1) - by)
-        if oxj * oxj + oyj * oyj <= r2:
-            p = j + 1  # near the rim but inside: not a crossing
-            continue
+        j = k - 1  # the reading that crossed
         if j > i0:
             px = ux + sx * (cxi(j) - bx)
             py = uy + sy * (cyi(j) - by)
         else:
             px, py = dev.ox, dev.oy
-        ux, uy = reanchor(dev, d, px, py, oxj, oyj)
-        bx = cxi(j + 1)
-        by = cyi(j + 1)
-        anchor = complex(sx * bx - ux, sy * by - uy)
+        ux, uy = reanchor(dev, d, px, py, oxk, oyk)
+        bx = cxi(k)
+        by = cyi(k)
         seg_start.append(j)
-        seg_u.append((ux, uy))
-        seg_base.append((bx, by))
+        seg_ux.append(ux)
+        seg_uy.append(uy)
+        seg_bx.append(bx)
+        seg_by.append(by)
         seg_b.append(d.b)
         seg_m9.append(d.m9)
-        width = max(64, (3 * (j - last)) // 2)
-        last = j
-        p = j + 1
+        pos, omx, omy = k, ux, uy
     # the scalar state after the span, exactly as feed leaves it
     nx = int(cx[i1]) - bx
     ny = int(cy[i1]) - by
@@ -611,32 +640,39 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     if mask is not None:
         ncx = ncx[mask]
         ncy = ncy[mask]
+    # Every value is computed with feed's operations in feed's order (a product's or a
+    # sum's two operands may swap: IEEE rounding is commutative), mostly in place.
+    m: Any
+    bq: Any
+    ox: F64
+    oy: F64
     if nseg == 1:
-        ox = ux + sx * (ncx - bx)
-        oy = uy + sy * (ncy - by)
-        m: Any = d.m9
-        bw: Any
-        bbx: Any
-        bby: Any
-        bbz: Any
-        bw, bbx, bby, bbz = d.b
+        ox = np.multiply(ncx - bx, sx)
+        oy = np.multiply(ncy - by, sy)
+        ox += ux
+        oy += uy
+        m = d.m9
+        bq = d.b
     else:
-        lengths = np.diff(np.append(np.asarray(seg_start, np.int64), i1))
-        sid = np.repeat(np.arange(nseg), lengths)
-        if mask is not None:
-            sid = sid[mask]
-        ua = np.asarray(seg_u, np.float64)[sid]
-        ba = np.asarray(seg_base, np.int64)[sid]
-        ox = ua[:, 0] + sx * (ncx - ba[:, 0])
-        oy = ua[:, 1] + sy * (ncy - ba[:, 1])
-        bq = np.asarray(seg_b, np.float64)[sid]
-        bw, bbx, bby, bbz = bq[:, 0], bq[:, 1], bq[:, 2], bq[:, 3]
-        if d.target == 0:  # ego motion: the frame turns with the eye
-            m9 = np.asarray(seg_m9, np.float64)[sid]
-            m = [m9[:, i] for i in range(9)]
+        # each segment's values repeated over its rows (the moving readings in it)
+        bounds = np.asarray([*seg_start, i1], np.int64)
+        if mask is None:
+            cnt = np.diff(bounds)
         else:
-            m = d.m9
-    rho2 = ox * ox + oy * oy
+            cm = np.zeros(i1 - i0 + 1, np.int64)
+            np.cumsum(mask, out=cm[1:])
+            cnt = np.diff(cm[bounds - i0])
+        ox = np.multiply(ncx - np.repeat(np.asarray(seg_bx, np.int64), cnt), sx)
+        oy = np.multiply(ncy - np.repeat(np.asarray(seg_by, np.int64), cnt), sy)
+        ox += np.repeat(np.asarray(seg_ux, np.float64), cnt)
+        oy += np.repeat(np.asarray(seg_uy, np.float64), cnt)
+        bq = np.repeat(np.asarray(seg_b, np.float64), cnt, axis=0).T
+        # ego motion (the eye's drag): the frame turns with the eye
+        m = np.repeat(np.asarray(seg_m9, np.float64), cnt, axis=0).T if d.target == 0 else d.m9
+    tmp: F64 = np.empty_like(ox)
+    rho2 = ox * ox
+    np.multiply(oy, oy, out=tmp)
+    rho2 += tmp
     if d.hyper:
         with np.errstate(divide="ignore", invalid="ignore"):
             z = np.where(
@@ -644,33 +680,56 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
                 np.sqrt(np.maximum(r2 - rho2, 0.0)),
                 0.5 * r2 / np.sqrt(rho2),
             )
-        nn = 1.0 / np.sqrt(rho2 + z * z)
-        vx = ox * nn
-        vy = oy * nn
-        vz = z * nn
+        nn = z * z
+        nn += rho2
+        np.sqrt(nn, out=nn)
+        np.divide(1.0, nn, out=nn)
+        vx = ox
+        vx *= nn
+        vy = oy
+        vy *= nn
+        vz = z
+        vz *= nn
     else:
         k_inv = d.inv_r
-        vx = ox * k_inv
-        vy = oy * k_inv
-        vz = np.sqrt(r2 - rho2) * k_inv
+        vx = ox
+        vx *= k_inv
+        vy = oy
+        vy *= k_inv
+        vz = np.subtract(r2, rho2, out=rho2)
+        np.sqrt(vz, out=vz)
+        vz *= k_inv
     if d.mode == "trackball":
-        hz = vz + 1.0
-        nn = 1.0 / np.sqrt(vx * vx + vy * vy + hz * hz)
-        mw = hz * nn
-        mx = -vy * nn
-        my = vx * nn
+        hz = vz
+        hz += 1.0
+        nn = vx * vx
+        np.multiply(vy, vy, out=tmp)
+        nn += tmp
+        np.multiply(hz, hz, out=tmp)
+        nn += tmp
+        np.sqrt(nn, out=nn)
+        np.divide(1.0, nn, out=nn)
+        mw = hz
+        mw *= nn
+        mx = np.negative(vy, out=vy)
+        mx *= nn
+        my = vx
+        my *= nn
     else:
         mw = vz
-        mx = -vy
+        mx = np.negative(vy, out=vy)
         my = vx
-    wx = m[0] * mx + m[1] * my
-    wy = m[3] * mx + m[4] * my
-    wz = m[6] * mx + m[7] * my
-    q = out.q
-    q[sl, 0] = mw * bw - wx * bbx - wy * bby - wz * bbz
-    q[sl, 1] = mw * bbx + bw * wx + wy * bbz - wz * bby
-    q[sl, 2] = mw * bby + bw * wy + wz * bbx - wx * bbz
-    q[sl, 3] = mw * bbz + bw * wz + wx * bby - wy * bbx
+    # w = M (mx, my, 0): the drag's frame applied to the sphere point's vector part
+    wx = m[0] * mx
+    np.multiply(m[1], my, out=tmp)
+    wx += tmp
+    wy = m[3] * mx
+    np.multiply(m[4], my, out=tmp)
+    wy += tmp
+    wz = m[6] * mx
+    np.multiply(m[7], my, out=tmp)
+    wz += tmp
+    _qmul_into(out.q[sl], mw, wx, wy, wz, bq[0], bq[1], bq[2], bq[3], tmp)
     out.t[sl] = d.t0  # rotation about the target's origin keeps its translation
     _set_last(pl, d, out, sl)
 
