@@ -21,6 +21,7 @@ from trackballd.record.recorder import reset_control, target_control
 from trackballd.record.replayer import (
     JsonlPoseSink,
     MemorySink,
+    NpzPoseSink,
     PoseColumns,
     Replayer,
     _floats_json,
@@ -173,3 +174,24 @@ def test_jsonl_sink_lines_are_pose_to_json_of_each_pose(tmp_path) -> None:
             RigTForm(tuple(a["t"][i].tolist()), Quat(*a["q"][i].tolist())),
         )
         assert lines[i] == pose_to_json(p)
+
+
+@pytest.mark.parametrize("devices", [2, 0])
+def test_npz_sink_streams_what_np_savez_writes(tmp_path, devices) -> None:
+    """The .npz is written column by column from the sink's chunks; np.savez of the joined
+    arrays is the reference: the same members in the same order, dtypes, shapes, bits."""
+    cfg = PipelineConfig()
+    out = tmp_path / "streamed.npz"
+    sink = NpzPoseSink(out)
+    if devices:
+        Replayer(open_recording(_log(tmp_path, cfg)), cfg).run_offline(sink)
+        assert len(sink.columns.chunks()["q"]) > 10  # batches and loose poses, many chunks
+    sink.close()
+    ref = tmp_path / "ref.npz"
+    np.savez(ref, devices=np.array(sink.columns.devices, dtype=str), **sink.columns.arrays())
+    with np.load(out) as got, np.load(ref) as want:
+        assert list(got.keys()) == list(want.keys())
+        for k in want:
+            assert got[k].dtype == want[k].dtype and got[k].shape == want[k].shape, k
+            assert got[k].tobytes() == want[k].tobytes(), k
+        assert len(got["q"]) == sink.columns.n

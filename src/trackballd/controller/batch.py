@@ -131,7 +131,10 @@ class RelativeBatch:
 
 @dataclass
 class PoseBatch:
-    """Poses as arrays: seq, t_ns, target int64 (N,); t float64 (N, 3); q float64 (N, 4) wxyz."""
+    """Poses as arrays: seq, t_ns, target int64 (N,); t float64 (N, 3); q float64 (N, 4) wxyz.
+
+    `feed_batch` makes new arrays for every batch and never touches them again: whoever
+    gets a batch owns its arrays (a sink may keep them without a copy)."""
 
     seq: I64
     t_ns: I64
@@ -333,9 +336,12 @@ class _Out:
         """Every row took the pipeline's next seq in order: number them in one pass."""
         k = self.n
         self.seq[:k] = np.arange(last_seq - k + 1, last_seq + 1, dtype=np.int64)
-        return PoseBatch(
-            self.seq[:k], self.t_ns[:k], self.target[:k], self.t[:k], self.q[:k], self.device_id
-        )
+        cols = self.seq[:k], self.t_ns[:k], self.target[:k], self.t[:k], self.q[:k]
+        if 2 * k < len(self.seq) and len(self.seq) > 4096:
+            # far fewer rows than expected: copies, so a sink that keeps the poses (they
+            # are its own, see PoseBatch) does not keep the unused rows alive too
+            cols = tuple(c.copy() for c in cols)  # type: ignore[assignment]
+        return PoseBatch(*cols, self.device_id)
 
 
 class _Run:
@@ -373,11 +379,15 @@ class _Run:
 def run_batch(pl: Pipeline, batch: RelativeBatch) -> PoseBatch:
     n = len(batch)
     dev = pl._device(batch.device_id)
-    # rows: at most one per moving reading or wheel click, plus one per button edge; a
-    # reset press emits every target, which the arrays grow for
+    # rows: one per moving reading with a button held (any moving one with always_drag) or
+    # wheel click, plus one per button edge; more (a reset press emits every target) grow
+    # the arrays. A close estimate matters: the rows' pages are mapped up front.
     n_edges = int(np.count_nonzero(batch.buttons[1:] != batch.buttons[:-1])) + 1
     n_wheel = int(np.count_nonzero(batch.wheel))
-    moving = int(np.count_nonzero((batch.dx != 0) | (batch.dy != 0)))
+    mv = (batch.dx != 0) | (batch.dy != 0)
+    if not dev.mapping.always_drag:
+        mv &= batch.buttons != 0  # motion with no button held moves nothing
+    moving = int(np.count_nonzero(mv))
     out = _Out(moving + n_wheel + n_edges, batch.device_id)
     if n == 0:
         return out.result(pl._seq)

@@ -43,11 +43,13 @@ import os
 import queue
 import threading
 import time
+import zipfile
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any, Protocol, TypeVar
 
 import numpy as np
+from numpy.lib import format as npformat
 from numpy.typing import NDArray
 
 from ..controller import Pipeline, PipelineConfig, Pose, PoseBatch, RelativeBatch
@@ -135,6 +137,9 @@ def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: s
 # ----- pose columns and sinks -----------------------------------------------------------
 
 
+_COLUMNS = ("seq", "t_ns", "target", "t", "q", "device")
+
+
 class PoseColumns:
     """Poses as arrays, appended chunk by chunk (device ids as indices into `devices`)."""
 
@@ -165,11 +170,12 @@ class PoseColumns:
             self.n += len(seq)
 
     def add_batch(self, pb: PoseBatch) -> None:
+        # kept as they are, not copied: a PoseBatch owns its arrays (feed_batch makes new
+        # ones each call, sized to its poses) and nothing writes to them afterwards
         n = len(pb)
         self.add_arrays(
-            pb.seq.copy(), pb.t_ns.copy(), pb.target.copy(), pb.t.copy(), pb.q.copy(),
-            np.full(n, self._dev(pb.device_id), np.int64),
-        )  # fmt: skip
+            pb.seq, pb.t_ns, pb.target, pb.t, pb.q, np.full(n, self._dev(pb.device_id), np.int64)
+        )
 
     def add_poses(self, poses: list[Pose]) -> None:
         if not poses:
@@ -204,6 +210,12 @@ class PoseColumns:
             d["t"].astype(np.float64), d["q"].astype(np.float64),
             np.full(len(d), self._dev(b.device_id), np.int64),
         )  # fmt: skip
+
+    def chunks(self) -> dict[str, list[NDArray[Any]]]:
+        """What `arrays` would join, column by column, as added (for writing them out
+        without a second copy of every pose in memory)."""
+        cols = list(zip(*self._chunks, strict=True)) if self._chunks else [()] * 6
+        return dict(zip(_COLUMNS, map(list, cols), strict=True))
 
     def arrays(self) -> dict[str, NDArray[Any]]:
         """seq, t_ns, target (N,), t (N, 3), q (N, 4), device (N,) index into `devices`."""
@@ -368,12 +380,32 @@ class NpzPoseSink(MemorySink):
         self.path = path
 
     def close(self) -> None:
-        a = self.columns.arrays()
+        cols = self.columns
         try:
             with open(self.path, "wb") as f:
-                np.savez(f, devices=np.array(self.columns.devices, dtype=str), **a)  # type: ignore[arg-type]
+                if not cols.n:
+                    np.savez(f, devices=np.array(cols.devices, dtype=str), **cols.arrays())  # type: ignore[arg-type]
+                    return
+                # what np.savez writes (the same members, in the same order, .npy format
+                # 1.0, stored), but each column streamed from its chunks: joining them
+                # first would copy every pose once more (~10 % of an hour's replay)
+                with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
+                    _npy_member(z, "devices", [np.array(cols.devices, dtype=str)])
+                    for key, parts in cols.chunks().items():
+                        _npy_member(z, key, parts)
         except OSError as e:
             raise RecordingError(f"cannot write {self.path}: {e.strerror}") from None
+
+
+def _npy_member(z: zipfile.ZipFile, key: str, parts: list[NDArray[Any]]) -> None:
+    """One .npy member of an .npz: the arrays `parts` joined along their first axis."""
+    dtype = parts[0].dtype
+    shape = (sum(len(p) for p in parts), *parts[0].shape[1:])
+    header = {"descr": npformat.dtype_to_descr(dtype), "fortran_order": False, "shape": shape}
+    with z.open(key + ".npy", "w", force_zip64=True) as fid:
+        npformat.write_array_header_1_0(fid, header)
+        for p in parts:
+            fid.write(np.ascontiguousarray(p, dtype).data)
 
 
 class TeeSink:
