@@ -361,16 +361,19 @@ class _Run:
         np.cumsum(dy, out=self.cy[1:])
         self.moving = (dx != 0) | (dy != 0)
         self.t_ns = batch.t_ns[c0:c1]
-        self.lens: list[float] | None = None
 
-    def lengths(self, sx: float, sy: float) -> list[float]:
-        """The cursor's path length after k readings (k = 0..n), scaled by the gains."""
-        if self.lens is None:
-            a = np.empty(len(self.cx))
-            a[0] = 0.0
-            np.cumsum(np.hypot(sx * self.dx, sy * self.dy), out=a[1:])
-            self.lens = a.tolist()
-        return self.lens
+    def lengths(self, i0: int, i1: int, sx: float, sy: float) -> list[float]:
+        """The cursor's path length over readings i0..i0+k-1 (k = 0..i1-i0), in pixels."""
+        x = np.multiply(self.dx[i0:i1], sx)
+        y = np.multiply(self.dy[i0:i1], sy)
+        x *= x
+        y *= y
+        x += y
+        np.sqrt(x, out=x)
+        a = np.empty(i1 - i0 + 1)
+        a[0] = 0.0
+        np.cumsum(x, out=a[1:])
+        return a.tolist()  # type: ignore[no-any-return]
 
     def reading(self, j: int) -> RelativeMotion:
         return self.batch.reading(self.c0 + j)
@@ -587,7 +590,7 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     # every position before the first with L_k >= L_m + D is inside: the search jumps
     # there (bisect) and tests it exactly; a few jumps per re-anchoring, none missed.
     # The margin covers the rounding of L and of |o_m|.
-    lens = run.lengths(sx, sy)
+    lens = run.lengths(i0, i1, sx, sy)  # lens[k - i0]: from position i0 to k
     rad = d.radius
     margin = 1e-6 + 1e-11 * lens[-1] + 1e-12 * rad
     ux, uy = dev.ux, dev.uy
@@ -607,10 +610,11 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     pos = i0
     omx = ux + sx * (cxi(pos) - bx)
     omy = uy + sy * (cyi(pos) - by)
-    hi = i1 + 1
+    hi = i1 - i0 + 1
     while True:
-        k = bisect_left(lens, lens[pos] + (rad - sqrt(omx * omx + omy * omy) - margin), pos + 1, hi)
-        if k == hi:
+        reach = lens[pos - i0] + (rad - sqrt(omx * omx + omy * omy) - margin)
+        k = bisect_left(lens, reach, pos + 1 - i0, hi) + i0
+        if k > i1:
             break  # the rest of the span stays inside
         oxk = ux + sx * (cxi(k) - bx)
         oyk = uy + sy * (cyi(k) - by)
