@@ -373,7 +373,7 @@ class _Run:
         a = np.empty(i1 - i0 + 1)
         a[0] = 0.0
         np.cumsum(x, out=a[1:])
-        return a.tolist()  # type: ignore[no-any-return]
+        return a.tolist()
 
     def reading(self, j: int) -> RelativeMotion:
         return self.batch.reading(self.c0 + j)
