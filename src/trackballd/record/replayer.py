@@ -59,7 +59,7 @@ from ..devices.formats.logfile import (
     PoseBlock,
     PoseRecord,
     RelBlock,
-    decode_rel_blocks,
+    decode_rel_columns,
 )
 from ..devices.formats.replay import Pacer, Recording
 from ..devices.readings import RelativeMotion
@@ -513,9 +513,10 @@ class Replayer:
             if self.recorded is not None:
                 self.recorded.add_records([item])
 
-    def _run_rows(self, dev: str, rows: NDArray[np.int64], sink: PoseSink) -> None:
+    def _run_rows(self, dev: str, cols: NDArray[np.int64], sink: PoseSink) -> None:
+        """A run of one device's relative readings, as (7, N) columns `REL_COLUMNS`."""
         st = self.stats
-        n = len(rows)
+        n = cols.shape[1]
         st.readings += n
         head = 0
         if self.engine == "auto" and batch_is_exact(self.pipeline.config, self._initial, dev):
@@ -526,24 +527,22 @@ class Replayer:
             head = 1
         if self.engine == "batch" or (head and n >= self.min_batch):
             if head:
-                self._feed_rows(dev, rows[:1], sink)
-            rest = rows[head:]
-            pb = self.pipeline.feed_batch(
-                RelativeBatch(dev, rest[:, 0], rest[:, 2], rest[:, 3], rest[:, 4], rest[:, 6])
-            )
-            st.batched += len(rest)
+                self._feed_rows(dev, cols[:, :1], sink)
+            t, _, dx, dy, w, _, b = cols[:, head:]  # contiguous: RelativeBatch copies none
+            pb = self.pipeline.feed_batch(RelativeBatch(dev, t, dx, dy, w, b))
+            st.batched += len(t)
             st.poses += len(pb)
             sink.add_batch(pb)
             return
-        self._feed_rows(dev, rows, sink)
+        self._feed_rows(dev, cols, sink)
 
-    def _feed_rows(self, dev: str, rows: NDArray[np.int64], sink: PoseSink) -> None:
+    def _feed_rows(self, dev: str, cols: NDArray[np.int64], sink: PoseSink) -> None:
         st = self.stats
-        n = len(rows)
+        n = cols.shape[1]
         st.fed += n
         for i in range(0, n, _FEED_CHUNK):
             out: list[Pose] = []
-            for t, s, dx, dy, w, hw, b in rows[i : i + _FEED_CHUNK].tolist():
+            for t, s, dx, dy, w, hw, b in zip(*cols[:, i : i + _FEED_CHUNK].tolist(), strict=True):
                 out += self._feed(RelativeMotion(dx, dy, w, hw, b, t_ns=t, seq=s, device_id=dev))
             st.poses += len(out)
             sink.add_poses(out)
@@ -552,10 +551,10 @@ class Replayer:
     def _segments(
         self, should_stop: Callable[[], bool] = lambda: False
     ) -> Iterator[tuple[str, Any, Any]]:
-        """The recording, parsed, in order: (_ROWS, device, rows) for a run of relative
-        readings (at most `max_run`), (_ITEM, line, record) for anything else. Pure
-        parsing: it touches neither the pipeline nor the stats, so it may run in another
-        thread than the one that feeds."""
+        """The recording, parsed, in order: (_ROWS, device, columns) for a run of relative
+        readings (at most `max_run`; (7, N) int64, `REL_COLUMNS`), (_ITEM, line, record)
+        for anything else. Pure parsing: it touches neither the pipeline nor the stats, so
+        it may run in another thread than the one that feeds."""
         parts: list[NDArray[np.int64]] = []
         loose: list[tuple[int, int, int, int, int, int, int]] = []
         raws: list[bytes] = []
@@ -565,10 +564,10 @@ class Replayer:
         def settle() -> None:
             """Pending block bytes or loose readings -> rows, in order."""
             if raws:
-                parts.append(decode_rel_blocks(raws))
+                parts.append(decode_rel_columns(raws))
                 raws.clear()
             if loose:
-                parts.append(np.array(loose, dtype=np.int64).reshape(-1, 7))
+                parts.append(np.array(loose, dtype=np.int64).reshape(-1, 7).T.copy())
                 loose.clear()
 
         def rows() -> NDArray[np.int64] | None:
@@ -577,7 +576,7 @@ class Replayer:
             run_n = 0
             if not parts:
                 return None
-            out = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            out = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
             parts.clear()
             return out
 

@@ -52,7 +52,7 @@ import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, BinaryIO, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -157,6 +157,26 @@ def decode_rel_blocks(raws: list[bytes]) -> NDArray[np.int64]:
     corr = c[starts] - d[starts, :2]
     d[:, :2] = c - np.repeat(corr, lengths, axis=0)
     return d
+
+
+def decode_rel_columns(raws: list[bytes]) -> NDArray[np.int64]:
+    """`decode_rel_blocks`, transposed: (7, N), each column contiguous (what the batch path
+    takes without a copy), in one pass over the data."""
+    lengths = [len(r) // 56 for r in raws]
+    d = np.frombuffer(raws[0] if len(raws) == 1 else b"".join(raws), dtype="<i8")
+    cols = np.empty((7, len(d) // 7), np.int64)
+    cols[...] = d.reshape(-1, 7).T
+    if len(raws) == 1:
+        np.cumsum(cols[:2], axis=1, out=cols[:2])
+        return cols
+    starts = np.zeros(len(raws), np.int64)
+    np.cumsum(lengths[:-1], out=starts[1:])
+    first = cols[:2, starts]  # each block's first row is absolute
+    np.cumsum(cols[:2], axis=1, out=cols[:2])
+    # subtract what the running sum had before each block
+    corr = cols[:2, starts] - first
+    cols[:2] -= np.repeat(corr, lengths, axis=1)
+    return cols
 
 
 @dataclass(frozen=True, slots=True)
@@ -603,21 +623,119 @@ def iter_log_lines(
         for n, line in enumerate(it, start=2):
             if not line.strip():
                 continue
-            try:
-                rec = decode_line(line)
-            except ValueError as e:
-                why = str(e)
-                if not line.endswith("\n"):
-                    why = f"truncated last line ({why}); the recording was cut off"
-                if not skip_bad:
-                    raise LogFormatError(why + "; --skip-bad replays the rest", path, n) from None
-                st.skipped.append((n, why))
-                log.warning("%s:%d: skipped: %s", path or "<log>", n, why)
-                continue
-            st.records += len(rec) if isinstance(rec, RelBlock | PoseBlock) else 1
-            yield n, rec
+            rec = _decode_or_skip(line, n, path, skip_bad, st)
+            if rec is not None:
+                st.records += len(rec) if isinstance(rec, RelBlock | PoseBlock) else 1
+                yield n, rec
 
     return header, records()
+
+
+_BLOCK_LINE_BYTES = re.compile(
+    rb'\{"k":"(rels|poses)","d":"([^"\\]*)","n":(\d+),"z":"([A-Za-z0-9+/=]*)"\}'
+)
+_READ_CHUNK = 1 << 20
+
+
+def iter_log_file(
+    f: BinaryIO,
+    path: str | None = None,
+    *,
+    skip_bad: bool = False,
+    stats: LogReadStats | None = None,
+    done: list[int] | None = None,
+) -> tuple[dict[str, Any], Iterator[tuple[int, Record | Block]]]:
+    """`iter_log_lines` for a log opened in binary mode: the same records, blocks, line
+    numbers and errors, read a megabyte at a time. A block line as `encode_*_block` writes
+    it is parsed from the bytes (one regex match, one base64 and one zlib call); any other
+    line, or a block that is not right, goes through `decode_line` (UTF-8, bad bytes
+    replaced, as the text reader does). `done[0]`: bytes read so far (for progress)."""
+    st = stats if stats is not None else LogReadStats()
+    tail = b""
+    pending: list[bytes] = []
+    unterminated = False  # pending is the file's last line, without its newline
+
+    def more() -> bool:
+        nonlocal tail, pending, unterminated
+        chunk = f.read(_READ_CHUNK)
+        if done is not None:
+            done[0] += len(chunk)
+        if not chunk:
+            if not tail:
+                return False
+            pending, tail, unterminated = [tail], b"", True
+            return True
+        pending = (tail + chunk).split(b"\n")
+        tail = pending.pop()
+        return True
+
+    while not pending:
+        if not more():
+            raise LogFormatError("empty file (no header line)", path, 1)
+    header = parse_header(pending[0].decode("utf-8", "replace"), path)
+    del pending[0]
+
+    def records() -> Iterator[tuple[int, Record | Block]]:
+        match = _BLOCK_LINE_BYTES.fullmatch
+        a2b = binascii.a2b_base64
+        decompressobj = zlib.decompressobj
+        sizes = {b"rels": 56, b"poses": POSE_DTYPE.itemsize}
+        devs: dict[bytes, str] = {}
+        n = 1
+        while True:
+            for raw in pending:
+                n += 1
+                m = match(raw)
+                if m is not None:
+                    kind, dv, cnt, z = m.groups()
+                    k = int(cnt)
+                    size = k * sizes[kind]
+                    ok = False
+                    if 1 <= k <= MAX_BLOCK:
+                        # as _unpack (which names what is wrong when this fails)
+                        dec = decompressobj()
+                        try:
+                            data = dec.decompress(a2b(z), size + 1)
+                            ok = len(data) == size and dec.eof
+                        except (binascii.Error, zlib.error, ValueError):
+                            pass
+                    if ok:
+                        dev = devs.get(dv)
+                        if dev is None:
+                            dev = devs[dv] = dv.decode("utf-8", "replace")
+                        st.records += k
+                        yield n, RelBlock(dev, data) if kind == b"rels" else PoseBlock(dev, data)
+                        continue
+                line = raw.decode("utf-8", "replace")
+                if not line.strip():
+                    continue
+                rec = _decode_or_skip(line if unterminated else line + "\n", n, path, skip_bad, st)
+                if rec is not None:
+                    st.records += len(rec) if isinstance(rec, RelBlock | PoseBlock) else 1
+                    yield n, rec
+            pending.clear()
+            if not more():
+                return
+
+    return header, records()
+
+
+def _decode_or_skip(
+    line: str, n: int, path: str | None, skip_bad: bool, st: LogReadStats
+) -> Record | Block | None:
+    """`decode_line`, its error raised as `LogFormatError` naming the line, or with
+    `skip_bad` counted and logged (None)."""
+    try:
+        return decode_line(line)
+    except ValueError as e:
+        why = str(e)
+        if not line.endswith("\n"):
+            why = f"truncated last line ({why}); the recording was cut off"
+        if not skip_bad:
+            raise LogFormatError(why + "; --skip-bad replays the rest", path, n) from None
+        st.skipped.append((n, why))
+        log.warning("%s:%d: skipped: %s", path or "<log>", n, why)
+        return None
 
 
 def iter_log(

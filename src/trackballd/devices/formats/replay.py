@@ -56,7 +56,7 @@ from .logfile import (
     Record,
     is_trackballd_log,
     iter_log,
-    iter_log_lines,
+    iter_log_file,
 )
 from .serialrec import SerialRecording, is_serial_recording, parse_serial_recording
 
@@ -240,11 +240,17 @@ def _open_log(path: str, skip_bad: bool) -> Recording:
 
     def items() -> Iterator[tuple[int, Record | Block]]:
         ls = LogReadStats()
-        _, recs = iter_log_lines(_log_lines(path, done), path, skip_bad=skip_bad, stats=ls)
         try:
-            yield from recs
-        finally:
-            stats.records, stats.skipped = ls.records, ls.skipped
+            f = open(path, "rb")  # noqa: SIM115
+        except OSError as e:
+            raise LogFormatError(f"cannot read: {e.strerror}", path) from None
+        done[0] = 0
+        with f:
+            _, recs = iter_log_file(f, path, skip_bad=skip_bad, stats=ls, done=done)
+            try:
+                yield from recs
+            finally:
+                stats.records, stats.skipped = ls.records, ls.skipped
 
     return Recording(
         path, "log", meta, devices, stats, records, items, lambda: min(1.0, done[0] / size)

@@ -1,0 +1,138 @@
+"""`iter_log_file` (the binary reader offline replay uses) against `iter_log_lines` (the
+text reader, the reference): the same items, line numbers, stats and errors on good and
+bad logs, wherever its read chunks happen to end."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+from trackballd.devices.formats import logfile
+from trackballd.devices.formats.logfile import (
+    LogReadStats,
+    PoseBlock,
+    RelBlock,
+    decode_rel_blocks,
+    decode_rel_columns,
+    encode_pose_block,
+    encode_rel_block,
+    header_line,
+    iter_log_file,
+    iter_log_lines,
+    render_records,
+)
+from trackballd.devices.readings import RelativeMotion
+from trackballd.errors import LogFormatError
+
+
+def _rows(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    r = np.zeros((n, 7), np.int64)
+    r[:, 0] = 10**12 + np.cumsum(rng.integers(1, 2_000_000, n))
+    r[:, 1] = np.arange(n) + seed
+    r[:, 2:6] = rng.integers(-40, 41, (n, 4))
+    r[:, 6] = rng.integers(0, 8, n)
+    return r
+
+
+def _pose_data(n: int) -> np.ndarray:
+    a = np.zeros(n, dtype=logfile.POSE_DTYPE)
+    a["seq"] = np.arange(n)
+    a["t"] = np.linspace(0, 1, 3 * n).reshape(n, 3)
+    a["q"] = np.linspace(-1, 1, 4 * n).reshape(n, 4)
+    return a
+
+
+GOOD = [
+    encode_rel_block("mouse", _rows(50, 1)),
+    encode_rel_block("mouse", _rows(7, 2)),
+    render_records([RelativeMotion(1, 2, t_ns=5, seq=3, device_id="mouse")], compact=False),
+    "\n",  # a blank line
+    encode_pose_block("mouse", _pose_data(9)),
+    encode_rel_block("b\u00e9ta", _rows(3, 3)),  # a non-ASCII device id
+    '{"k":"tick","t":7,"s":1}\r\n',  # CRLF: not the fast path, still a record
+]
+bad_n = encode_rel_block("mouse", _rows(5, 4)).replace('"n":5', '"n":6')
+bad_b64 = encode_rel_block("mouse", _rows(5, 5)).replace('"z":"', '"z":"A')
+bomb = logfile._block_line("rels", "mouse", 1, bytes(56 * 1000))  # holds 1000, says 1
+BAD = [
+    bad_n,
+    bad_b64,
+    bomb,
+    '{"k":"rels","d":"mouse","n":0,"z":""}\n',
+    '{"this is": not json\n',
+    b"\xff\xfe not utf-8 \x80\n".decode("latin-1"),  # written as raw bytes below
+]
+
+
+def _log(lines: list[str], last_newline: bool = True) -> bytes:
+    text = header_line({"producer": "test"}) + "".join(lines)
+    b = text.encode("utf-8")
+    # the non-UTF-8 line goes in as the bytes it names
+    b = b.replace(BAD[-1].encode("utf-8"), b"\xff\xfe not utf-8 \x80\n")
+    return b if last_newline else b.rstrip(b"\n")
+
+
+def _items(data: bytes, reader: str, skip_bad: bool):
+    st = LogReadStats()
+    out = []
+    try:
+        if reader == "text":
+            f = io.TextIOWrapper(io.BytesIO(data), encoding="utf-8", errors="replace", newline="\n")
+            _, it = iter_log_lines(f, "x.log", skip_bad=skip_bad, stats=st)
+        else:
+            _, it = iter_log_file(io.BytesIO(data), "x.log", skip_bad=skip_bad, stats=st)
+        for n, rec in it:
+            if isinstance(rec, RelBlock | PoseBlock):
+                out.append((n, type(rec).__name__, rec.device_id, rec.raw))
+            else:
+                out.append((n, rec))
+    except LogFormatError as e:
+        out.append(("error", str(e)))
+    return out, st.records, st.skipped
+
+
+CASES = {
+    "good": _log(GOOD),
+    "good, last line without its newline": _log(GOOD[:2], last_newline=False),
+    **{f"bad {i}": _log([*GOOD[:2], b, *GOOD[2:]]) for i, b in enumerate(BAD)},
+    "bad last line": _log([*GOOD[:2], '{"k":"rel","t":1'], last_newline=False),
+    "block cut off": _log([*GOOD[:2], GOOD[0][:70]], last_newline=False),
+}
+
+
+@pytest.mark.parametrize("chunk", [1 << 20, 64, 1])
+@pytest.mark.parametrize("skip_bad", [False, True])
+@pytest.mark.parametrize("case", list(CASES))
+def test_binary_reader_gives_what_the_text_reader_gives(monkeypatch, case, skip_bad, chunk):
+    monkeypatch.setattr(logfile, "_READ_CHUNK", chunk)
+    data = CASES[case]
+    want = _items(data, "text", skip_bad)
+    got = _items(data, "bytes", skip_bad)
+    assert got == want
+    if case.startswith("good"):
+        assert want[1] > 50 and not want[2]  # the reference did read the blocks
+    elif not skip_bad:
+        assert want[0][-1][0] == "error"
+
+
+def test_an_empty_file_and_a_bad_header_are_named() -> None:
+    with pytest.raises(LogFormatError, match="empty file"):
+        iter_log_file(io.BytesIO(b""), "x.log")
+    with pytest.raises(LogFormatError, match="not a trackballd log"):
+        iter_log_file(io.BytesIO(b'{"k":"rel"}\n'), "x.log")
+
+
+@pytest.mark.parametrize("sizes", [[50], [50, 7, 1, 300], [1]])
+def test_rel_columns_are_the_blocks_rows_transposed(sizes) -> None:
+    raws = []
+    for i, n in enumerate(sizes):
+        line = encode_rel_block("d", _rows(n, i))
+        _, items = iter_log_file(io.BytesIO((header_line({}) + line).encode()))
+        raws += [rec.raw for _, rec in items]
+    cols = decode_rel_columns(raws)
+    assert cols.flags.c_contiguous and cols.shape == (7, sum(sizes))
+    assert (cols.T == decode_rel_blocks(raws)).all()
+    assert (cols.T == np.concatenate([_rows(n, i) for i, n in enumerate(sizes)])).all()
