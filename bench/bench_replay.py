@@ -239,10 +239,7 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
 
     def feed() -> list:
         pl = Pipeline(cfg)
-        return [
-            pl.feed_batch(RelativeBatch(d, r[0], r[2], r[3], r[4], r[6]))
-            for d, r in runs
-        ]
+        return [pl.feed_batch(RelativeBatch(d, r[0], r[2], r[3], r[4], r[6])) for d, r in runs]
 
     t_feed, pbs = cpu(feed)
     pbs = list(pbs)  # type: ignore[call-overload]

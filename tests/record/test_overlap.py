@@ -1,11 +1,13 @@
-"""Offline replay with the parser in a second thread (`run_offline(overlap=True)`, the
-default) gives the sequential path's poses bit for bit, and its errors at the same place;
+"""Offline replay with the parser in a child process or a second thread
+(`run_offline(overlap=...)`; a process is the default) gives the sequential path's poses bit
+for bit, and its errors and read stats at the same place;
 the pose JSON lines that format each run of equal rows once are byte for byte the old ones.
 (How fast it is, is `python -m bench replay`'s business, not a test's.)"""
 
 from __future__ import annotations
 
 import io
+import os
 import threading
 
 import numpy as np
@@ -77,13 +79,25 @@ def _replay(path, cfg, *, overlap: bool, engine: str = "auto", max_run: int = 1 
     return sink.columns, st
 
 
+MODES = ["process", "thread"]
+
+
+def _no_children_left() -> bool:
+    try:
+        os.waitpid(-1, os.WNOHANG)
+    except ChildProcessError:
+        return True
+    return False
+
+
+@pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("max_run", [64, 333, 1 << 20])
 @pytest.mark.parametrize("engine", ["auto", "batch", "feed"])
-def test_overlapped_replay_is_bit_identical_to_sequential(tmp_path, engine, max_run) -> None:
+def test_overlapped_replay_is_bit_identical_to_sequential(tmp_path, engine, max_run, mode) -> None:
     cfg = PipelineConfig()
     path = _log(tmp_path, cfg)
     seq_cols, seq_st = _replay(path, cfg, overlap=False, engine=engine, max_run=max_run)
-    ov_cols, ov_st = _replay(path, cfg, overlap=True, engine=engine, max_run=max_run)
+    ov_cols, ov_st = _replay(path, cfg, overlap=mode, engine=engine, max_run=max_run)
     assert seq_cols.n > 1000
     assert compare_poses(ov_cols, seq_cols) == (0, None, "")
     assert (ov_st.readings, ov_st.controls, ov_st.batched, ov_st.fed) == (
@@ -104,19 +118,39 @@ def test_overlapped_auto_matches_feed_reference(tmp_path) -> None:
     assert compare_poses(got, ref) == (0, None, "")
 
 
-def test_a_bad_line_fails_at_the_same_place_in_both_modes(tmp_path) -> None:
+def test_a_bad_line_fails_at_the_same_place_in_every_mode(tmp_path) -> None:
     cfg = PipelineConfig()
     path = _log(tmp_path, cfg, bad_line=True)
     errors = []
-    for overlap in (False, True):
+    for overlap in (False, *MODES):
         with pytest.raises(LogFormatError) as ei:
             _replay(path, cfg, overlap=overlap)
         errors.append(str(ei.value))
-    assert errors[0] == errors[1]
+    assert len(set(errors)) == 1 and "not valid JSON" in errors[0]
     assert not [t for t in threading.enumerate() if t.name == "replay parser"]
+    assert _no_children_left()
 
 
-def test_a_failing_sink_stops_the_parser_thread(tmp_path) -> None:
+@pytest.mark.parametrize("mode", MODES)
+def test_skipped_lines_and_progress_come_back_from_the_parser(tmp_path, mode) -> None:
+    cfg = PipelineConfig()
+    path = _log(tmp_path, cfg, bad_line=True)
+    runs = {}
+    for overlap in (False, mode):
+        seen: list[float] = []
+        rec = open_recording(path, skip_bad=True)
+        rp = Replayer(rec, cfg, progress=lambda f, n, seen=seen: seen.append(f))
+        cols = MemorySink()
+        st = rp.run_offline(cols, overlap=overlap)
+        runs[overlap] = (st.skipped, rec.stats.records, cols.columns)
+        assert seen == sorted(seen) and 0.0 < seen[-2] <= 1.0 and seen[-1] == 1.0
+    (sk0, n0, c0), (sk1, n1, c1) = runs.values()
+    assert len(sk0) == 1 and sk1 == sk0 and n1 == n0 > 1000
+    assert compare_poses(c1, c0) == (0, None, "")
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_failing_sink_stops_the_parser(tmp_path, mode) -> None:
     class Full(MemorySink):
         def add_batch(self, pb) -> None:
             raise OSError("disk full")
@@ -125,8 +159,16 @@ def test_a_failing_sink_stops_the_parser_thread(tmp_path) -> None:
     path = _log(tmp_path, cfg)
     rp = Replayer(open_recording(path), cfg, max_run=64)
     with pytest.raises(OSError, match="disk full"):
-        rp.run_offline(Full(), overlap=True)
+        rp.run_offline(Full(), overlap=mode)
     assert not [t for t in threading.enumerate() if t.name == "replay parser"]
+    assert _no_children_left()
+
+
+def test_an_unknown_overlap_mode_is_refused(tmp_path) -> None:
+    cfg = PipelineConfig()
+    rp = Replayer(open_recording(_log(tmp_path, cfg)), cfg)
+    with pytest.raises(ValueError, match="overlap must be"):
+        rp.run_offline(MemorySink(), overlap="fibers")
 
 
 def test_runs_of_equal_rows_format_as_each_row_alone() -> None:

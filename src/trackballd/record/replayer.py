@@ -36,11 +36,16 @@ an offline one.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
 import os
+import pickle
 import queue
+import signal
+import struct
+import sys
 import threading
 import time
 import zipfile
@@ -121,6 +126,93 @@ def _overlapped(gen: Iterator[T]) -> Generator[T, None, None]:
     finally:
         stop.set()
         th.join()
+
+
+_MSG = struct.Struct("<QI")  # pickled header length, out-of-band buffer count
+
+
+def _send(f: IO[bytes], obj: Any) -> None:
+    bufs: list[pickle.PickleBuffer] = []
+    head = pickle.dumps(obj, protocol=5, buffer_callback=bufs.append)
+    raws = [b.raw() for b in bufs]
+    f.write(_MSG.pack(len(head), len(raws)))
+    f.write(struct.pack(f"<{len(raws)}Q", *(r.nbytes for r in raws)))
+    f.write(head)
+    for r in raws:
+        f.write(r)
+
+
+def _recv(f: IO[bytes]) -> Any:
+    def exactly(n: int) -> bytes:
+        b = f.read(n)
+        if len(b) != n:
+            raise RecordingError("the replay's parser process ended unexpectedly")
+        return b
+
+    n_head, n_bufs = _MSG.unpack(exactly(_MSG.size))
+    sizes = struct.unpack(f"<{n_bufs}Q", exactly(8 * n_bufs))
+    head = exactly(n_head)
+    bufs = []
+    for size in sizes:
+        b = bytearray(size)  # writable: the arrays are the consumer's to use
+        if f.readinto(b) != size:  # type: ignore[attr-defined]
+            raise RecordingError("the replay's parser process ended unexpectedly")
+        bufs.append(b)
+    return pickle.loads(head, buffers=bufs)
+
+
+def _forked(
+    gen: Iterator[T], fraction: Callable[[], float], stats: Any
+) -> Generator[tuple[T, float], None, None]:
+    """`gen` run in a child process (forked, so it starts with this process's state), its
+    values handed over in order through a pipe, each with `fraction()` as the child saw it;
+    numpy arrays go as raw bytes. `stats` (the recording's read stats, which the child
+    updates) is copied back at the end. An exception in `gen` is raised here at its place
+    in the order; closing this generator (the consumer stopped early) ends the child.
+
+    Two processes, not two threads: parsing is mostly Python, so a thread would spend
+    its time waiting for the GIL while the pipeline runs."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: parse, send, leave without running the parent's cleanup
+        code = 0
+        try:
+            os.close(r)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+            with os.fdopen(w, "wb", buffering=1 << 16) as out:
+                try:
+                    for v in gen:
+                        _send(out, (0, (v, fraction())))
+                    _send(out, (1, stats))
+                except (BrokenPipeError, KeyboardInterrupt):
+                    raise
+                except BaseException as e:
+                    try:
+                        _send(out, (2, e))
+                    except (pickle.PicklingError, TypeError, AttributeError):
+                        _send(out, (2, RecordingError(f"{type(e).__name__}: {e}")))
+        except BaseException:
+            code = 1
+        finally:
+            os._exit(code)
+    os.close(w)
+    try:
+        with os.fdopen(r, "rb", buffering=1 << 16) as f:
+            while True:
+                kind, v = _recv(f)
+                if kind == 0:
+                    yield v
+                elif kind == 1:
+                    for k in ("records", "skipped", "bad_reports", "first_bad_report"):
+                        if hasattr(stats, k):
+                            setattr(stats, k, getattr(v, k))
+                    return
+                else:
+                    raise v
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)  # done or not, nothing more is wanted from it
+        os.waitpid(pid, 0)
 
 
 def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: str) -> bool:
@@ -619,25 +711,47 @@ class Replayer:
         sink: PoseSink,
         *,
         should_stop: Callable[[], bool] = lambda: False,
-        overlap: bool = True,
+        overlap: bool | str = True,
     ) -> ReplayStats:
         """Every record as fast as possible; poses to `sink` (closed by the caller).
         `should_stop` is asked after every run and every 256 other records (Ctrl-C ends
         the replay early).
 
-        `overlap`: parse in a second thread while this one feeds the pipeline and the
-        sink (zlib and numpy release the GIL, so the two stages overlap on two cores).
-        The pipeline sees the same segments in the same order either way: the poses
-        are bit for bit those of `overlap=False`."""
+        `overlap`: parse while this thread feeds the pipeline and the sink, in a child
+        process ("process"; True means it where fork exists) or a second thread
+        ("thread"). The pipeline sees the same segments in the same order either way:
+        the poses are bit for bit those of `overlap=False`."""
         st = self.stats
         t0 = time.perf_counter()
         rec = self.recording
         progress = self.progress
-        parsed = self._segments(should_stop)
-        segments = _overlapped(parsed) if overlap else parsed
+        mode = overlap
+        if mode is True:
+            mode = "process" if hasattr(os, "fork") and sys.platform == "linux" else "thread"
+        if mode not in (False, "thread", "process"):
+            raise ValueError(f"overlap must be True, False, 'thread' or 'process', got {mode!r}")
+        fraction: Callable[[], float] = rec.fraction
+        segments: Iterator[tuple[str, Any, Any]]
+        if mode == "process":
+            seen = [0.0]  # how far the parser process had read (for progress)
+
+            def fraction() -> float:
+                return seen[0]
+
+            def tagged() -> Iterator[tuple[str, Any, Any]]:
+                with contextlib.closing(_forked(self._segments(), rec.fraction, rec.stats)) as g:
+                    for v, f in g:
+                        seen[0] = f
+                        yield v
+
+            segments = tagged()
+        elif mode == "thread":
+            segments = _overlapped(self._segments(should_stop))
+        else:
+            segments = self._segments(should_stop)
         try:
             for k, (kind, a, b) in enumerate(segments, 1):
-                if kind is _ROWS:
+                if kind == _ROWS:  # (a copy of the string when it came from the parser process)
                     self._run_rows(a, b, sink)
                 else:
                     tp = type(b)
@@ -651,9 +765,9 @@ class Replayer:
                         poses = self._feed(b)
                         st.poses += len(poses)
                         sink.add_poses(poses)
-                if kind is _ROWS or k & 255 == 0:
+                if kind == _ROWS or k & 255 == 0:
                     if progress is not None:
-                        progress(rec.fraction(), st.readings)
+                        progress(fraction(), st.readings)
                     if should_stop():
                         break
         finally:

@@ -134,5 +134,5 @@ def test_rel_columns_are_the_blocks_rows_transposed(sizes) -> None:
         raws += [rec.raw for _, rec in items]
     cols = decode_rel_columns(raws)
     assert cols.flags.c_contiguous and cols.shape == (7, sum(sizes))
-    assert (cols.T == decode_rel_blocks(raws)).all()
-    assert (cols.T == np.concatenate([_rows(n, i) for i, n in enumerate(sizes)])).all()
+    assert (decode_rel_blocks(raws) == cols.T).all()
+    assert (np.concatenate([_rows(n, i) for i, n in enumerate(sizes)]) == cols.T).all()
