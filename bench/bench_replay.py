@@ -194,30 +194,31 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
 HOUR = 3_600_000
 
 
-def _cli_replay(log: Path, out: Path) -> tuple[float, str]:
-    """`trackballd replay LOG --speed max --out OUT` in a fresh process: wall seconds, the
-    command's own summary line (its timer starts after the imports)."""
+def _cli_replay(log: Path, out: Path, *extra: str) -> tuple[float, float, str]:
+    """`trackballd replay LOG --speed max --out OUT` in a fresh process: wall seconds, CPU
+    seconds of it and its parser process, the command's own summary line (its timer starts
+    after the imports and stops before the poses are written out)."""
+    import resource
     import subprocess
     import sys
 
+    def cpu() -> float:
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return r.ru_utime + r.ru_stime
+
+    c0 = cpu()
     t0 = time.perf_counter()
     p = subprocess.run(
         [sys.executable, "-m", "trackballd.cli.main", "replay", str(log), "--speed", "max",
-         "--out", str(out), "--no-progress"],
+         "--out", str(out), "--no-progress", *extra],
         capture_output=True, text=True, check=True,
     )  # fmt: skip
-    return time.perf_counter() - t0, p.stderr.strip().splitlines()[0]
+    return time.perf_counter() - t0, cpu() - c0, p.stderr.strip().splitlines()[0]
 
 
-def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
-    """An hour of 1 kHz input, stage by stage (CPU seconds of this process, one thread,
-    best of 2), then end to end: in process with and without the parser thread, and the
-    real command line to .npz and to JSON lines."""
+def _stages(log: Path, cfg: PipelineConfig, tmp: Path) -> tuple[list[list[str]], int, int]:
+    """The hour's stages one by one: CPU seconds of this thread, best of 2 (JSON: 1)."""
     from trackballd.record.replayer import _floats_json, _rows_json
-
-    log = tmp / "hour.jsonl"
-    write_log(log, synthesize(HOUR, seed=2), cfg)
-    mb = os.path.getsize(log) / 1e6
 
     def cpu(fn, repeat: int = 2) -> tuple[float, object]:
         best, out = math.inf, None
@@ -243,65 +244,126 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
 
     t_feed, pbs = cpu(feed)
     pbs = list(pbs)  # type: ignore[call-overload]
-    n_poses = sum(len(p) for p in pbs)
-    t_mem, _ = cpu(lambda: [MemorySink().add_batch(p) for p in pbs])
+
+    def keep() -> MemorySink:
+        m = MemorySink()
+        for p in pbs:
+            m.add_batch(p)
+        return m
+
+    t_mem, mem = cpu(keep)
+
+    def npz() -> None:
+        s = NpzPoseSink(tmp / "stage.npz")
+        s.columns = mem.columns  # type: ignore[attr-defined]
+        s.close()
+
+    t_npz, _ = cpu(npz)
     q = np.concatenate([p.q for p in pbs])
     t3 = np.concatenate([p.t for p in pbs])
     t_q, _ = cpu(lambda: [_floats_json(q[i : i + 16384]) for i in range(0, len(q), 16384)], 1)
     t_t, _ = cpu(lambda: [_rows_json(t3[i : i + 16384]) for i in range(0, len(q), 16384)], 1)
     t_json, text = cpu(lambda: _jsonl_text(pbs), 1)
     t_write, _ = cpu(lambda: (tmp / "w.jsonl").write_text(text), 1)  # type: ignore[arg-type]
-
-    def e2e(overlap: bool) -> float:
-        t0 = time.perf_counter()
-        Replayer(open_recording(log), cfg).run_offline(MemorySink(), overlap=overlap)
-        return time.perf_counter() - t0
-
-    walls: dict[bool, list[float]] = {False: [], True: []}
-    for _ in range(3):  # interleaved, so both see the same load
-        for ov in (False, True):
-            walls[ov].append(e2e(ov))
-    w_seq, w_ov = statistics.median(walls[False]), statistics.median(walls[True])
-    w_npz, line_npz = _cli_replay(log, tmp / "poses.npz")
-    w_jsonl, line_jsonl = _cli_replay(log, tmp / "poses.jsonl")
-    load = os.getloadavg()[0]
-    rows_b = [
-        ["read lines, decode block headers (`Recording.items`)", f"{t_items:.2f} s"],
-        ["+ block bytes -> reading rows (`_segments`: zlib, numpy)", f"{t_segs:.2f} s"],
-        ["pipeline: feed_batch on those rows", f"{t_feed:.2f} s"],
-        ["keep the poses (MemorySink copies)", f"{t_mem:.2f} s"],
+    rows = [
+        ["read the log, decode block lines (`Recording.items`)", f"{t_items:.2f} s"],
+        ["+ block bytes -> (7, N) reading columns (`_segments`)", f"{t_segs:.2f} s"],
+        ["pipeline: feed_batch on those columns", f"{t_feed:.2f} s"],
+        ["keep the poses (MemorySink, no copy)", f"{t_mem:.2f} s"],
+        ["write them as .npz (`NpzPoseSink.close`, streamed)", f"{t_npz:.2f} s"],
         ["JSON lines: format the poses' q (repr of 4 floats a pose)", f"{t_q:.2f} s"],
         ["JSON lines: format t (each run of equal rows once)", f"{t_t:.2f} s"],
         ["JSON lines: all of the formatting (q, t, the lines)", f"{t_json:.2f} s"],
         ["JSON lines: write the text", f"{t_write:.2f} s"],
     ]
+    return rows, sum(len(p) for p in pbs), len(runs)
+
+
+_E2E = """
+import resource, sys, time
+from trackballd.controller import PipelineConfig
+from trackballd.devices.formats.replay import open_recording
+from trackballd.record.replayer import MemorySink, Replayer
+mode = {"0": False, "thread": "thread", "process": "process"}[sys.argv[2]]
+cfg = PipelineConfig()
+t0, c0 = time.perf_counter(), time.process_time()
+Replayer(open_recording(sys.argv[1]), cfg).run_offline(MemorySink(), overlap=mode)
+r = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(time.perf_counter() - t0, time.process_time() - c0 + r.ru_utime + r.ru_stime)
+"""
+
+
+def _e2e_process(log: Path, mode: bool | str) -> tuple[float, float]:
+    """`Replayer.run_offline` (poses kept in memory) in a fresh process, as the command
+    line runs it (a fork of this process would copy-on-write its big heap): wall and CPU
+    seconds of the replay, the parser process's included."""
+    import subprocess
+    import sys
+
+    arg = "0" if mode is False else str(mode)
+    p = subprocess.run(
+        [sys.executable, "-c", _E2E, str(log), arg], capture_output=True, text=True, check=True
+    )
+    wall, cpu = map(float, p.stdout.split())
+    return wall, cpu
+
+
+def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
+    """An hour of 1 kHz input: its stages (`_stages`), then end to end: in process with the
+    parser in this thread, a second thread and a child process, and the real command line
+    to .npz, to JSON lines and with the feed engine."""
+    log = tmp / "hour.jsonl"
+    write_log(log, synthesize(HOUR, seed=2), cfg)
+    mb = os.path.getsize(log) / 1e6
+    rows_b, n_poses, n_runs = _stages(log, cfg, tmp)
+
+    modes: list[bool | str] = [False, "thread", "process"]
+    walls: dict[bool | str, list[tuple[float, float]]] = {m: [] for m in modes}
+    for _ in range(5):  # interleaved, so all see the same load
+        for m in modes:
+            walls[m].append(_e2e_process(log, m))
+    w = {m: statistics.median(x for x, _ in v) for m, v in walls.items()}
+    c = {m: statistics.median(y for _, y in v) for m, v in walls.items()}
+    w_seq = w[False]
+    cli = {
+        "npz": _cli_replay(log, tmp / "poses.npz"),
+        "jsonl": _cli_replay(log, tmp / "poses.jsonl"),
+        "feed": _cli_replay(log, tmp / "feed.npz", "--engine", "feed"),
+    }
+    load = os.getloadavg()[0]
     rows_e = [
-        ["run_offline, parser in this thread (`overlap=False`)", f"{w_seq:.2f} s", "1.00x"],
-        ["run_offline, parser in a second thread (default)", f"{w_ov:.2f} s",
-         f"{w_ov / w_seq:.2f}x"],
-        ["`trackballd replay --speed max --out poses.npz` (whole process)", f"{w_npz:.2f} s",
-         f"{w_npz / w_seq:.2f}x"],
-        ["`trackballd replay --speed max --out poses.jsonl` (whole process)",
-         f"{w_jsonl:.2f} s", f"{w_jsonl / w_seq:.2f}x"],
+        ["run_offline, parser in this thread (`overlap=False`)", f"{w_seq:.2f} s",
+         f"{c[False]:.2f} s", "1.00x"],
+        ['run_offline, parser in a second thread (`overlap="thread"`)',
+         f"{w['thread']:.2f} s", f"{c['thread']:.2f} s", f"{w['thread'] / w_seq:.2f}x"],
+        ["run_offline, parser in a child process (default)", f"{w['process']:.2f} s",
+         f"{c['process']:.2f} s", f"{w['process'] / w_seq:.2f}x"],
+        *[
+            [f"`trackballd replay --speed max --out {what}` (whole process)",
+             f"{cli[k][0]:.2f} s", f"{cli[k][1]:.2f} s", f"{cli[k][0] / w_seq:.2f}x"]
+            for k, what in (("npz", "poses.npz"), ("jsonl", "poses.jsonl"),
+                            ("feed", "poses.npz --engine feed"))
+        ],
     ]  # fmt: skip
     return [
         "",
         "### Breakdown: an hour of 1 kHz input",
         "",
         f"{HOUR / 1e6:.1f} M readings, {n_poses / 1e6:.2f} M poses, log {mb:.1f} MB, "
-        f"{len(runs)} runs through feed_batch. Stages: CPU time of one thread, best of 2 "
+        f"{n_runs} runs through feed_batch. Stages: CPU time of one thread, best of 2 "
         "(JSON: 1).",
         "",
         table(["stage", "CPU"], rows_b),
         "",
-        f"End to end, wall time, median of 3 interleaved (commands: 1 run each); load "
-        f"average {load:.1f} on {os.cpu_count()} cores, so a second thread finds a free "
+        "End to end, same run, each in a fresh process: wall time and CPU time (the "
+        "parser process's included), median of 5 interleaved (commands: 1 run each; their "
+        "time includes starting Python and the imports); load average "
+        f"{load:.1f} on {os.cpu_count()} cores, so a second thread or process finds a free "
         "core only some of the time:",
         "",
-        table(["what", "wall", "x sequential"], rows_e),
+        table(["what", "wall", "CPU", "x sequential"], rows_e),
         "",
-        f"- npz: {line_npz}",
-        f"- jsonl: {line_jsonl}",
+        *[f"- {k}: {cli[k][2]}" for k in cli],
     ]
 
 

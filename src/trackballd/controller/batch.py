@@ -12,11 +12,14 @@ a different order), at millions of readings per second:
   in int64), which is also how `feed` computes it, so both paths see the same
   cursor bit for bit and re-anchor at the same readings.
 - Re-anchoring makes segments sequential. Each segment's end (the first
-  reading whose cursor leaves the sphere) is found by a vectorised search over
-  a window that grows geometrically; the crossing reading itself is handled by
-  the scalar `Pipeline._reanchor`, the same code `feed` runs. Only the
-  segments are looped over in Python; the sphere mapping, the quaternions and
-  the composition with each segment's start pose run over whole chunks.
+  reading whose cursor leaves the sphere) is found by jumping along the
+  cursor's path length: no position before the one where the path has grown by
+  the cursor's distance to the rim can be outside, so a bisect on the path
+  length's running sum lands near the crossing in a few jumps, each tested with
+  feed's exact formula. The crossing reading itself is handled by the scalar
+  `Pipeline._reanchor`, the same code `feed` runs. Only the segments are looped
+  over in Python; the sphere mapping, the quaternions and the composition with
+  each segment's start pose run over whole spans, in place.
 - Rolling drags multiply per-reading rotations: a blocked parallel prefix
   product (Python loops over the block length only).
 """

@@ -40,6 +40,7 @@ import contextlib
 import json
 import logging
 import math
+import mmap
 import os
 import pickle
 import queue
@@ -161,27 +162,56 @@ def _recv(f: IO[bytes]) -> Any:
     return pickle.loads(head, buffers=bufs)
 
 
+_SLOTS = 8  # parsed runs the parser process may be ahead of the pipeline (bounds memory)
+
+
 def _forked(
-    gen: Iterator[T], fraction: Callable[[], float], stats: Any
-) -> Generator[tuple[T, float], None, None]:
-    """`gen` run in a child process (forked, so it starts with this process's state), its
-    values handed over in order through a pipe, each with `fraction()` as the child saw it;
-    numpy arrays go as raw bytes. `stats` (the recording's read stats, which the child
-    updates) is copied back at the end. An exception in `gen` is raised here at its place
-    in the order; closing this generator (the consumer stopped early) ends the child.
+    gen: Iterator[tuple[str, Any, Any]],
+    fraction: Callable[[], float],
+    stats: Any,
+    slot_bytes: int,
+) -> Generator[tuple[tuple[str, Any, Any], float], None, None]:
+    """The segments of `gen` made in a child process (forked, so it starts with this
+    process's state) and handed over in order, each with `fraction()` as the child saw
+    it. A run's columns (up to `slot_bytes`) go through one of `_SLOTS` slots of shared
+    memory, valid until the next segment is asked for (then the slot is the child's
+    again); the rest, pickled, through a pipe. `stats` (the recording's read stats, which
+    the child updates) is copied back at the end. An exception in `gen` is raised here
+    at its place in the order; closing this generator (the consumer stopped early) ends
+    the child.
 
     Two processes, not two threads: parsing is mostly Python, so a thread would spend
-    its time waiting for the GIL while the pipeline runs."""
-    r, w = os.pipe()
+    its time waiting for the GIL while the pipeline runs. Shared slots, not the pipe, for
+    the bulk: a pipe moves 64 KiB a wake-up, and on a busy machine every wake-up waits."""
+    slot_bytes = max(4096, -(-slot_bytes // 4096) * 4096)
+    shm = mmap.mmap(-1, _SLOTS * slot_bytes, flags=mmap.MAP_SHARED | mmap.MAP_ANONYMOUS)
+    r, w = os.pipe()  # segments, child -> parent
+    fr, fw = os.pipe()  # free slots, parent -> child
+    os.write(fw, bytes(range(_SLOTS)))
     pid = os.fork()
     if pid == 0:  # the child: parse, send, leave without running the parent's cleanup
         code = 0
         try:
             os.close(r)
+            os.close(fw)
             signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
             with os.fdopen(w, "wb", buffering=1 << 16) as out:
                 try:
                     for v in gen:
+                        kind, a, b = v
+                        if kind == _ROWS and b.nbytes <= slot_bytes:
+                            out.flush()  # what the parent may be waiting for, before waiting
+                            got = os.read(fr, 1)
+                            if not got:
+                                break  # the parent has gone
+                            k = got[0]
+                            np.frombuffer(shm, np.int64, b.size, k * slot_bytes).reshape(b.shape)[
+                                ...
+                            ] = b
+                            v = (kind, a, (k, b.shape))
+                            _send(out, (0, (v, fraction())))
+                            out.flush()  # a run: the parent's next work
+                            continue
                         _send(out, (0, (v, fraction())))
                     _send(out, (1, stats))
                 except (BrokenPipeError, KeyboardInterrupt):
@@ -196,20 +226,32 @@ def _forked(
         finally:
             os._exit(code)
     os.close(w)
+    os.close(fr)
     try:
         with os.fdopen(r, "rb", buffering=1 << 16) as f:
             while True:
-                kind, v = _recv(f)
-                if kind == 0:
-                    yield v
-                elif kind == 1:
-                    for k in ("records", "skipped", "bad_reports", "first_bad_report"):
-                        if hasattr(stats, k):
-                            setattr(stats, k, getattr(v, k))
+                tag, v = _recv(f)
+                if tag == 0:
+                    (kind, a, b), frac = v
+                    if type(b) is tuple:
+                        k, shape = b
+                        n = int(np.prod(shape))
+                        b = np.frombuffer(shm, np.int64, n, k * slot_bytes).reshape(shape)
+                        yield (kind, a, b), frac
+                        del b
+                        with contextlib.suppress(BrokenPipeError):  # the child may be done
+                            os.write(fw, bytes((k,)))
+                    else:
+                        yield (kind, a, b), frac
+                elif tag == 1:
+                    for key in ("records", "skipped", "bad_reports", "first_bad_report"):
+                        if hasattr(stats, key):
+                            setattr(stats, key, getattr(v, key))
                     return
                 else:
                     raise v
     finally:
+        os.close(fw)
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)  # done or not, nothing more is wanted from it
         os.waitpid(pid, 0)
@@ -739,7 +781,8 @@ class Replayer:
                 return seen[0]
 
             def tagged() -> Iterator[tuple[str, Any, Any]]:
-                with contextlib.closing(_forked(self._segments(), rec.fraction, rec.stats)) as g:
+                g = _forked(self._segments(), rec.fraction, rec.stats, 56 * self.max_run)
+                with contextlib.closing(g):
                     for v, f in g:
                         seen[0] = f
                         yield v
