@@ -196,7 +196,7 @@ HOUR = 3_600_000
 
 def _cli_replay(log: Path, out: Path, *extra: str) -> tuple[float, float, str]:
     """`trackballd replay LOG --speed max --out OUT` in a fresh process: wall seconds, CPU
-    seconds of it and its parser process, the command's own summary line (its timer starts
+    seconds, the command's own summary line (its timer starts
     after the imports and stops before the poses are written out)."""
     import resource
     import subprocess
@@ -284,7 +284,7 @@ import resource, sys, time
 from trackballd.controller import PipelineConfig
 from trackballd.devices.formats.replay import open_recording
 from trackballd.record.replayer import MemorySink, Replayer
-mode = {"0": False, "thread": "thread", "process": "process"}[sys.argv[2]]
+mode = {"0": False, "thread": "thread"}[sys.argv[2]]
 cfg = PipelineConfig()
 t0, c0 = time.perf_counter(), time.process_time()
 Replayer(open_recording(sys.argv[1]), cfg).run_offline(MemorySink(), overlap=mode)
@@ -295,8 +295,7 @@ print(time.perf_counter() - t0, time.process_time() - c0 + r.ru_utime + r.ru_sti
 
 def _e2e_process(log: Path, mode: bool | str) -> tuple[float, float]:
     """`Replayer.run_offline` (poses kept in memory) in a fresh process, as the command
-    line runs it (a fork of this process would copy-on-write its big heap): wall and CPU
-    seconds of the replay, the parser process's included."""
+    line runs it (not in this one, whose heap is big by now): wall and CPU seconds."""
     import subprocess
     import sys
 
@@ -309,15 +308,15 @@ def _e2e_process(log: Path, mode: bool | str) -> tuple[float, float]:
 
 
 def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
-    """An hour of 1 kHz input: its stages (`_stages`), then end to end: in process with the
-    parser in this thread, a second thread and a child process, and the real command line
-    to .npz, to JSON lines and with the feed engine."""
+    """An hour of 1 kHz input: its stages (`_stages`), then end to end: the replay with the
+    parser in its thread and in a second thread, and the real command line to .npz, to
+    JSON lines and with the feed engine."""
     log = tmp / "hour.jsonl"
     write_log(log, synthesize(HOUR, seed=2), cfg)
     mb = os.path.getsize(log) / 1e6
     rows_b, n_poses, n_runs = _stages(log, cfg, tmp)
 
-    modes: list[bool | str] = [False, "thread", "process"]
+    modes: list[bool | str] = [False, "thread"]
     walls: dict[bool | str, list[tuple[float, float]]] = {m: [] for m in modes}
     for _ in range(5):  # interleaved, so all see the same load
         for m in modes:
@@ -334,10 +333,8 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
     rows_e = [
         ["run_offline, parser in this thread (`overlap=False`)", f"{w_seq:.2f} s",
          f"{c[False]:.2f} s", "1.00x"],
-        ['run_offline, parser in a second thread (`overlap="thread"`)',
+        ["run_offline, parser in a second thread (default)",
          f"{w['thread']:.2f} s", f"{c['thread']:.2f} s", f"{w['thread'] / w_seq:.2f}x"],
-        ["run_offline, parser in a child process (default)", f"{w['process']:.2f} s",
-         f"{c['process']:.2f} s", f"{w['process'] / w_seq:.2f}x"],
         *[
             [f"`trackballd replay --speed max --out {what}` (whole process)",
              f"{cli[k][0]:.2f} s", f"{cli[k][1]:.2f} s", f"{cli[k][0] / w_seq:.2f}x"]
@@ -355,10 +352,10 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
         "",
         table(["stage", "CPU"], rows_b),
         "",
-        "End to end, same run, each in a fresh process: wall time and CPU time (the "
-        "parser process's included), median of 5 interleaved (commands: 1 run each; their "
-        "time includes starting Python and the imports); load average "
-        f"{load:.1f} on {os.cpu_count()} cores, so a second thread or process finds a free "
+        "End to end, same run, each in a fresh process: wall time and CPU time, median of 5 "
+        "interleaved (commands: 1 run each; their time includes starting Python and the "
+        "imports); load average "
+        f"{load:.1f} on {os.cpu_count()} cores, so a second thread finds a free "
         "core only some of the time:",
         "",
         table(["what", "wall", "CPU", "x sequential"], rows_e),

@@ -1,13 +1,12 @@
-"""Offline replay with the parser in a child process or a second thread
-(`run_offline(overlap=...)`; a process is the default) gives the sequential path's poses bit
-for bit, and its errors and read stats at the same place;
+"""Offline replay with the parser in a second thread (`run_offline(overlap=True)`, the
+default) gives the sequential path's poses bit for bit, and its errors and read stats at the
+same place;
 the pose JSON lines that format each run of equal rows once are byte for byte the old ones.
 (How fast it is, is `python -m bench replay`'s business, not a test's.)"""
 
 from __future__ import annotations
 
 import io
-import os
 import threading
 
 import numpy as np
@@ -79,15 +78,7 @@ def _replay(path, cfg, *, overlap: bool, engine: str = "auto", max_run: int = 1 
     return sink.columns, st
 
 
-MODES = ["process", "thread"]
-
-
-def _no_children_left() -> bool:
-    try:
-        os.waitpid(-1, os.WNOHANG)
-    except ChildProcessError:
-        return True
-    return False
+MODES = [True, "thread"]
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -128,7 +119,6 @@ def test_a_bad_line_fails_at_the_same_place_in_every_mode(tmp_path) -> None:
         errors.append(str(ei.value))
     assert len(set(errors)) == 1 and "not valid JSON" in errors[0]
     assert not [t for t in threading.enumerate() if t.name == "replay parser"]
-    assert _no_children_left()
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -161,7 +151,6 @@ def test_a_failing_sink_stops_the_parser(tmp_path, mode) -> None:
     with pytest.raises(OSError, match="disk full"):
         rp.run_offline(Full(), overlap=mode)
     assert not [t for t in threading.enumerate() if t.name == "replay parser"]
-    assert _no_children_left()
 
 
 def test_an_unknown_overlap_mode_is_refused(tmp_path) -> None:

@@ -36,17 +36,11 @@ an offline one.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import math
-import mmap
 import os
-import pickle
 import queue
-import signal
-import struct
-import sys
 import threading
 import time
 import zipfile
@@ -127,134 +121,6 @@ def _overlapped(gen: Iterator[T]) -> Generator[T, None, None]:
     finally:
         stop.set()
         th.join()
-
-
-_MSG = struct.Struct("<QI")  # pickled header length, out-of-band buffer count
-
-
-def _send(f: IO[bytes], obj: Any) -> None:
-    bufs: list[pickle.PickleBuffer] = []
-    head = pickle.dumps(obj, protocol=5, buffer_callback=bufs.append)
-    raws = [b.raw() for b in bufs]
-    f.write(_MSG.pack(len(head), len(raws)))
-    f.write(struct.pack(f"<{len(raws)}Q", *(r.nbytes for r in raws)))
-    f.write(head)
-    for r in raws:
-        f.write(r)
-
-
-def _recv(f: IO[bytes]) -> Any:
-    def exactly(n: int) -> bytes:
-        b = f.read(n)
-        if len(b) != n:
-            raise RecordingError("the replay's parser process ended unexpectedly")
-        return b
-
-    n_head, n_bufs = _MSG.unpack(exactly(_MSG.size))
-    sizes = struct.unpack(f"<{n_bufs}Q", exactly(8 * n_bufs))
-    head = exactly(n_head)
-    bufs = []
-    for size in sizes:
-        b = bytearray(size)  # writable: the arrays are the consumer's to use
-        if f.readinto(b) != size:  # type: ignore[attr-defined]
-            raise RecordingError("the replay's parser process ended unexpectedly")
-        bufs.append(b)
-    return pickle.loads(head, buffers=bufs)
-
-
-_SLOTS = 8  # parsed runs the parser process may be ahead of the pipeline (bounds memory)
-
-
-def _forked(
-    gen: Iterator[tuple[str, Any, Any]],
-    fraction: Callable[[], float],
-    stats: Any,
-    slot_bytes: int,
-) -> Generator[tuple[tuple[str, Any, Any], float], None, None]:
-    """The segments of `gen` made in a child process (forked, so it starts with this
-    process's state) and handed over in order, each with `fraction()` as the child saw
-    it. A run's columns (up to `slot_bytes`) go through one of `_SLOTS` slots of shared
-    memory, valid until the next segment is asked for (then the slot is the child's
-    again); the rest, pickled, through a pipe. `stats` (the recording's read stats, which
-    the child updates) is copied back at the end. An exception in `gen` is raised here
-    at its place in the order; closing this generator (the consumer stopped early) ends
-    the child.
-
-    Two processes, not two threads: parsing is mostly Python, so a thread would spend
-    its time waiting for the GIL while the pipeline runs. Shared slots, not the pipe, for
-    the bulk: a pipe moves 64 KiB a wake-up, and on a busy machine every wake-up waits."""
-    slot_bytes = max(4096, -(-slot_bytes // 4096) * 4096)
-    shm = mmap.mmap(-1, _SLOTS * slot_bytes, flags=mmap.MAP_SHARED | mmap.MAP_ANONYMOUS)
-    r, w = os.pipe()  # segments, child -> parent
-    fr, fw = os.pipe()  # free slots, parent -> child
-    os.write(fw, bytes(range(_SLOTS)))
-    pid = os.fork()
-    if pid == 0:  # the child: parse, send, leave without running the parent's cleanup
-        code = 0
-        try:
-            os.close(r)
-            os.close(fw)
-            signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-            with os.fdopen(w, "wb", buffering=1 << 16) as out:
-                try:
-                    for v in gen:
-                        kind, a, b = v
-                        if kind == _ROWS and b.nbytes <= slot_bytes:
-                            out.flush()  # what the parent may be waiting for, before waiting
-                            got = os.read(fr, 1)
-                            if not got:
-                                break  # the parent has gone
-                            k = got[0]
-                            np.frombuffer(shm, np.int64, b.size, k * slot_bytes).reshape(b.shape)[
-                                ...
-                            ] = b
-                            v = (kind, a, (k, b.shape))
-                            _send(out, (0, (v, fraction())))
-                            out.flush()  # a run: the parent's next work
-                            continue
-                        _send(out, (0, (v, fraction())))
-                    _send(out, (1, stats))
-                except (BrokenPipeError, KeyboardInterrupt):
-                    raise
-                except BaseException as e:
-                    try:
-                        _send(out, (2, e))
-                    except (pickle.PicklingError, TypeError, AttributeError):
-                        _send(out, (2, RecordingError(f"{type(e).__name__}: {e}")))
-        except BaseException:
-            code = 1
-        finally:
-            os._exit(code)
-    os.close(w)
-    os.close(fr)
-    try:
-        with os.fdopen(r, "rb", buffering=1 << 16) as f:
-            while True:
-                tag, v = _recv(f)
-                if tag == 0:
-                    (kind, a, b), frac = v
-                    if type(b) is tuple:
-                        k, shape = b
-                        n = int(np.prod(shape))
-                        b = np.frombuffer(shm, np.int64, n, k * slot_bytes).reshape(shape)
-                        yield (kind, a, b), frac
-                        del b
-                        with contextlib.suppress(BrokenPipeError):  # the child may be done
-                            os.write(fw, bytes((k,)))
-                    else:
-                        yield (kind, a, b), frac
-                elif tag == 1:
-                    for key in ("records", "skipped", "bad_reports", "first_bad_report"):
-                        if hasattr(stats, key):
-                            setattr(stats, key, getattr(v, key))
-                    return
-                else:
-                    raise v
-    finally:
-        os.close(fw)
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(pid, signal.SIGKILL)  # done or not, nothing more is wanted from it
-        os.waitpid(pid, 0)
 
 
 def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: str) -> bool:
@@ -759,42 +625,22 @@ class Replayer:
         `should_stop` is asked after every run and every 256 other records (Ctrl-C ends
         the replay early).
 
-        `overlap`: parse while this thread feeds the pipeline and the sink, in a child
-        process ("process"; True means it where fork exists) or a second thread
-        ("thread"). The pipeline sees the same segments in the same order either way:
-        the poses are bit for bit those of `overlap=False`."""
+        `overlap` (True or "thread"): parse in a second thread while this one feeds the
+        pipeline and the sink (zlib and numpy release the GIL; the Python parts do not,
+        so the stages overlap only in part). The pipeline sees the same segments in the
+        same order either way: the poses are bit for bit those of `overlap=False`."""
         st = self.stats
         t0 = time.perf_counter()
         rec = self.recording
         progress = self.progress
-        mode = overlap
-        if mode is True:
-            mode = "process" if hasattr(os, "fork") and sys.platform == "linux" else "thread"
-        if mode not in (False, "thread", "process"):
-            raise ValueError(f"overlap must be True, False, 'thread' or 'process', got {mode!r}")
-        fraction: Callable[[], float] = rec.fraction
-        segments: Iterator[tuple[str, Any, Any]]
-        if mode == "process":
-            seen = [0.0]  # how far the parser process had read (for progress)
-
-            def fraction() -> float:
-                return seen[0]
-
-            def tagged() -> Iterator[tuple[str, Any, Any]]:
-                g = _forked(self._segments(), rec.fraction, rec.stats, 56 * self.max_run)
-                with contextlib.closing(g):
-                    for v, f in g:
-                        seen[0] = f
-                        yield v
-
-            segments = tagged()
-        elif mode == "thread":
-            segments = _overlapped(self._segments(should_stop))
-        else:
-            segments = self._segments(should_stop)
+        if overlap not in (False, True, "thread"):
+            raise ValueError(f"overlap must be True, False or 'thread', got {overlap!r}")
+        segments: Iterator[tuple[str, Any, Any]] = self._segments(should_stop)
+        if overlap:
+            segments = _overlapped(segments)
         try:
             for k, (kind, a, b) in enumerate(segments, 1):
-                if kind == _ROWS:  # (a copy of the string when it came from the parser process)
+                if kind is _ROWS:
                     self._run_rows(a, b, sink)
                 else:
                     tp = type(b)
@@ -808,9 +654,9 @@ class Replayer:
                         poses = self._feed(b)
                         st.poses += len(poses)
                         sink.add_poses(poses)
-                if kind == _ROWS or k & 255 == 0:
+                if kind is _ROWS or k & 255 == 0:
                     if progress is not None:
-                        progress(fraction(), st.readings)
+                        progress(rec.fraction(), st.readings)
                     if should_stop():
                         break
         finally:
