@@ -331,9 +331,9 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
     }
     load = os.getloadavg()[0]
     rows_e = [
-        ["run_offline, parser in this thread (`overlap=False`)", f"{w_seq:.2f} s",
+        ["run_offline, parser in this thread (default)", f"{w_seq:.2f} s",
          f"{c[False]:.2f} s", "1.00x"],
-        ["run_offline, parser in a second thread (default)",
+        ['run_offline, parser in a second thread (`overlap="thread"`)',
          f"{w['thread']:.2f} s", f"{c['thread']:.2f} s", f"{w['thread'] / w_seq:.2f}x"],
         *[
             [f"`trackballd replay --speed max --out {what}` (whole process)",

@@ -1,8 +1,8 @@
-"""Offline replay with the parser in a second thread (`run_offline(overlap=True)`, the
-default) gives the sequential path's poses bit for bit, and its errors and read stats at the
-same place;
-the pose JSON lines that format each run of equal rows once are byte for byte the old ones.
-(How fast it is, is `python -m bench replay`'s business, not a test's.)"""
+"""Offline replay with the parser in a second thread (`run_offline(overlap=True)`; off by
+default, see its docstring) gives the sequential path's poses bit for bit, and its errors
+and read stats at the same place; the pose JSON lines that format each run of equal rows
+once are byte for byte the old ones; the streamed .npz holds what np.savez writes. (How
+fast it is, is `python -m bench replay`'s business, not a test's.)"""
 
 from __future__ import annotations
 

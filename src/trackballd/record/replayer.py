@@ -619,16 +619,18 @@ class Replayer:
         sink: PoseSink,
         *,
         should_stop: Callable[[], bool] = lambda: False,
-        overlap: bool | str = True,
+        overlap: bool | str = False,
     ) -> ReplayStats:
         """Every record as fast as possible; poses to `sink` (closed by the caller).
         `should_stop` is asked after every run and every 256 other records (Ctrl-C ends
         the replay early).
 
         `overlap` (True or "thread"): parse in a second thread while this one feeds the
-        pipeline and the sink (zlib and numpy release the GIL; the Python parts do not,
-        so the stages overlap only in part). The pipeline sees the same segments in the
-        same order either way: the poses are bit for bit those of `overlap=False`."""
+        pipeline and the sink. zlib and numpy release the GIL but the parser's per-line
+        Python does not: an hour took 1.1-1.3x the wall time of one thread, with or
+        without a free second core (bench/results/replay.md), so it is off by default.
+        The pipeline sees the same segments in the same order either way: the poses are
+        bit for bit those of `overlap=False`."""
         st = self.stats
         t0 = time.perf_counter()
         rec = self.recording
