@@ -1,7 +1,8 @@
-"""Offline replay with the parser in a second thread (`run_offline(overlap=True)`, the
-default) gives the sequential path's poses bit for bit, and its errors at the same place;
-the pose JSON lines that format each run of equal rows once are byte for byte the old ones.
-(How fast it is, is `python -m bench replay`'s business, not a test's.)"""
+"""Offline replay with the parser in a second thread (`run_offline(overlap=True)`; off by
+default, see its docstring) gives the sequential path's poses bit for bit, and its errors
+and read stats at the same place; the pose JSON lines that format each run of equal rows
+once are byte for byte the old ones; the streamed .npz holds what np.savez writes. (How
+fast it is, is `python -m bench replay`'s business, not a test's.)"""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from trackballd.record.recorder import reset_control, target_control
 from trackballd.record.replayer import (
     JsonlPoseSink,
     MemorySink,
+    NpzPoseSink,
     PoseColumns,
     Replayer,
     _floats_json,
@@ -76,13 +78,17 @@ def _replay(path, cfg, *, overlap: bool, engine: str = "auto", max_run: int = 1 
     return sink.columns, st
 
 
+MODES = [True, "thread"]
+
+
+@pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("max_run", [64, 333, 1 << 20])
 @pytest.mark.parametrize("engine", ["auto", "batch", "feed"])
-def test_overlapped_replay_is_bit_identical_to_sequential(tmp_path, engine, max_run) -> None:
+def test_overlapped_replay_is_bit_identical_to_sequential(tmp_path, engine, max_run, mode) -> None:
     cfg = PipelineConfig()
     path = _log(tmp_path, cfg)
     seq_cols, seq_st = _replay(path, cfg, overlap=False, engine=engine, max_run=max_run)
-    ov_cols, ov_st = _replay(path, cfg, overlap=True, engine=engine, max_run=max_run)
+    ov_cols, ov_st = _replay(path, cfg, overlap=mode, engine=engine, max_run=max_run)
     assert seq_cols.n > 1000
     assert compare_poses(ov_cols, seq_cols) == (0, None, "")
     assert (ov_st.readings, ov_st.controls, ov_st.batched, ov_st.fed) == (
@@ -103,19 +109,38 @@ def test_overlapped_auto_matches_feed_reference(tmp_path) -> None:
     assert compare_poses(got, ref) == (0, None, "")
 
 
-def test_a_bad_line_fails_at_the_same_place_in_both_modes(tmp_path) -> None:
+def test_a_bad_line_fails_at_the_same_place_in_every_mode(tmp_path) -> None:
     cfg = PipelineConfig()
     path = _log(tmp_path, cfg, bad_line=True)
     errors = []
-    for overlap in (False, True):
+    for overlap in (False, *MODES):
         with pytest.raises(LogFormatError) as ei:
             _replay(path, cfg, overlap=overlap)
         errors.append(str(ei.value))
-    assert errors[0] == errors[1]
+    assert len(set(errors)) == 1 and "not valid JSON" in errors[0]
     assert not [t for t in threading.enumerate() if t.name == "replay parser"]
 
 
-def test_a_failing_sink_stops_the_parser_thread(tmp_path) -> None:
+@pytest.mark.parametrize("mode", MODES)
+def test_skipped_lines_and_progress_come_back_from_the_parser(tmp_path, mode) -> None:
+    cfg = PipelineConfig()
+    path = _log(tmp_path, cfg, bad_line=True)
+    runs = {}
+    for overlap in (False, mode):
+        seen: list[float] = []
+        rec = open_recording(path, skip_bad=True)
+        rp = Replayer(rec, cfg, progress=lambda f, n, seen=seen: seen.append(f))
+        cols = MemorySink()
+        st = rp.run_offline(cols, overlap=overlap)
+        runs[overlap] = (st.skipped, rec.stats.records, cols.columns)
+        assert seen == sorted(seen) and 0.0 < seen[-2] <= 1.0 and seen[-1] == 1.0
+    (sk0, n0, c0), (sk1, n1, c1) = runs.values()
+    assert len(sk0) == 1 and sk1 == sk0 and n1 == n0 > 1000
+    assert compare_poses(c1, c0) == (0, None, "")
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_failing_sink_stops_the_parser(tmp_path, mode) -> None:
     class Full(MemorySink):
         def add_batch(self, pb) -> None:
             raise OSError("disk full")
@@ -124,8 +149,15 @@ def test_a_failing_sink_stops_the_parser_thread(tmp_path) -> None:
     path = _log(tmp_path, cfg)
     rp = Replayer(open_recording(path), cfg, max_run=64)
     with pytest.raises(OSError, match="disk full"):
-        rp.run_offline(Full(), overlap=True)
+        rp.run_offline(Full(), overlap=mode)
     assert not [t for t in threading.enumerate() if t.name == "replay parser"]
+
+
+def test_an_unknown_overlap_mode_is_refused(tmp_path) -> None:
+    cfg = PipelineConfig()
+    rp = Replayer(open_recording(_log(tmp_path, cfg)), cfg)
+    with pytest.raises(ValueError, match="overlap must be"):
+        rp.run_offline(MemorySink(), overlap="fibers")
 
 
 def test_runs_of_equal_rows_format_as_each_row_alone() -> None:
@@ -173,3 +205,24 @@ def test_jsonl_sink_lines_are_pose_to_json_of_each_pose(tmp_path) -> None:
             RigTForm(tuple(a["t"][i].tolist()), Quat(*a["q"][i].tolist())),
         )
         assert lines[i] == pose_to_json(p)
+
+
+@pytest.mark.parametrize("devices", [2, 0])
+def test_npz_sink_streams_what_np_savez_writes(tmp_path, devices) -> None:
+    """The .npz is written column by column from the sink's chunks; np.savez of the joined
+    arrays is the reference: the same members in the same order, dtypes, shapes, bits."""
+    cfg = PipelineConfig()
+    out = tmp_path / "streamed.npz"
+    sink = NpzPoseSink(out)
+    if devices:
+        Replayer(open_recording(_log(tmp_path, cfg)), cfg).run_offline(sink)
+        assert len(sink.columns.chunks()["q"]) > 10  # batches and loose poses, many chunks
+    sink.close()
+    ref = tmp_path / "ref.npz"
+    np.savez(ref, devices=np.array(sink.columns.devices, dtype=str), **sink.columns.arrays())
+    with np.load(out) as got, np.load(ref) as want:
+        assert list(got.keys()) == list(want.keys())
+        for k in want:
+            assert got[k].dtype == want[k].dtype and got[k].shape == want[k].shape, k
+            assert got[k].tobytes() == want[k].tobytes(), k
+        assert len(got["q"]) == sink.columns.n

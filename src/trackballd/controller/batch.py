@@ -12,11 +12,14 @@ a different order), at millions of readings per second:
   in int64), which is also how `feed` computes it, so both paths see the same
   cursor bit for bit and re-anchor at the same readings.
 - Re-anchoring makes segments sequential. Each segment's end (the first
-  reading whose cursor leaves the sphere) is found by a vectorised search over
-  a window that grows geometrically; the crossing reading itself is handled by
-  the scalar `Pipeline._reanchor`, the same code `feed` runs. Only the
-  segments are looped over in Python; the sphere mapping, the quaternions and
-  the composition with each segment's start pose run over whole chunks.
+  reading whose cursor leaves the sphere) is found by jumping along the
+  cursor's path length: no position before the one where the path has grown by
+  the cursor's distance to the rim can be outside, so a bisect on the path
+  length's running sum lands near the crossing in a few jumps, each tested with
+  feed's exact formula. The crossing reading itself is handled by the scalar
+  `Pipeline._reanchor`, the same code `feed` runs. Only the segments are looped
+  over in Python; the sphere mapping, the quaternions and the composition with
+  each segment's start pose run over whole spans, in place.
 - Rolling drags multiply per-reading rotations: a blocked parallel prefix
   product (Python loops over the block length only).
 """
@@ -25,6 +28,7 @@ from __future__ import annotations
 
 import math
 import mmap
+from bisect import bisect_left
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -130,7 +134,10 @@ class RelativeBatch:
 
 @dataclass
 class PoseBatch:
-    """Poses as arrays: seq, t_ns, target int64 (N,); t float64 (N, 3); q float64 (N, 4) wxyz."""
+    """Poses as arrays: seq, t_ns, target int64 (N,); t float64 (N, 3); q float64 (N, 4) wxyz.
+
+    `feed_batch` makes new arrays for every batch and never touches them again: whoever
+    gets a batch owns its arrays (a sink may keep them without a copy)."""
 
     seq: I64
     t_ns: I64
@@ -181,6 +188,31 @@ def _qmul(
         aw * by + bw * ay + az * bx - ax * bz,
         aw * bz + bw * az + ax * by - ay * bx,
     )
+
+
+def _qmul_into(
+    o: F64, aw: Any, ax: Any, ay: Any, az: Any, bw: Any, bx: Any, by: Any, bz: Any, t: F64
+) -> None:
+    """o[:, 0..3] = a b (Hamilton), in `_qmul`'s order of operations, without temporaries
+    (`t`: scratch of o's length, none of the inputs)."""
+    mul = np.multiply
+    w, x, y, z = o[:, 0], o[:, 1], o[:, 2], o[:, 3]
+    mul(aw, bw, out=w)
+    w -= mul(ax, bx, out=t)
+    w -= mul(ay, by, out=t)
+    w -= mul(az, bz, out=t)
+    mul(aw, bx, out=x)
+    x += mul(bw, ax, out=t)
+    x += mul(ay, bz, out=t)
+    x -= mul(az, by, out=t)
+    mul(aw, by, out=y)
+    y += mul(bw, ay, out=t)
+    y += mul(az, bx, out=t)
+    y -= mul(ax, bz, out=t)
+    mul(aw, bz, out=z)
+    z += mul(bw, az, out=t)
+    z += mul(ax, by, out=t)
+    z -= mul(ay, bx, out=t)
 
 
 def prefix_products(
@@ -307,9 +339,12 @@ class _Out:
         """Every row took the pipeline's next seq in order: number them in one pass."""
         k = self.n
         self.seq[:k] = np.arange(last_seq - k + 1, last_seq + 1, dtype=np.int64)
-        return PoseBatch(
-            self.seq[:k], self.t_ns[:k], self.target[:k], self.t[:k], self.q[:k], self.device_id
-        )
+        cols = self.seq[:k], self.t_ns[:k], self.target[:k], self.t[:k], self.q[:k]
+        if 2 * k < len(self.seq) and len(self.seq) > 4096:
+            # far fewer rows than expected: copies, so a sink that keeps the poses (they
+            # are its own, see PoseBatch) does not keep the unused rows alive too
+            cols = tuple(c.copy() for c in cols)  # type: ignore[assignment]
+        return PoseBatch(*cols, self.device_id)
 
 
 class _Run:
@@ -329,16 +364,19 @@ class _Run:
         np.cumsum(dy, out=self.cy[1:])
         self.moving = (dx != 0) | (dy != 0)
         self.t_ns = batch.t_ns[c0:c1]
-        self.z: NDArray[np.complex128] | None = None
 
-    def path(self, sx: float, sy: float) -> NDArray[np.complex128]:
-        """The un-anchored cursor path sx cx + i sy cy (for locating rim crossings only)."""
-        if self.z is None:
-            z = np.empty(len(self.cx), np.complex128)
-            z.real = sx * self.cx
-            z.imag = sy * self.cy
-            self.z = z
-        return self.z
+    def lengths(self, i0: int, i1: int, sx: float, sy: float) -> list[float]:
+        """The cursor's path length over readings i0..i0+k-1 (k = 0..i1-i0), in pixels."""
+        x = np.multiply(self.dx[i0:i1], sx)
+        y = np.multiply(self.dy[i0:i1], sy)
+        x *= x
+        y *= y
+        x += y
+        np.sqrt(x, out=x)
+        a = np.empty(i1 - i0 + 1)
+        a[0] = 0.0
+        np.cumsum(x, out=a[1:])
+        return a.tolist()
 
     def reading(self, j: int) -> RelativeMotion:
         return self.batch.reading(self.c0 + j)
@@ -347,11 +385,15 @@ class _Run:
 def run_batch(pl: Pipeline, batch: RelativeBatch) -> PoseBatch:
     n = len(batch)
     dev = pl._device(batch.device_id)
-    # rows: at most one per moving reading or wheel click, plus one per button edge; a
-    # reset press emits every target, which the arrays grow for
+    # rows: one per moving reading with a button held (any moving one with always_drag) or
+    # wheel click, plus one per button edge; more (a reset press emits every target) grow
+    # the arrays. A close estimate matters: the rows' pages are mapped up front.
     n_edges = int(np.count_nonzero(batch.buttons[1:] != batch.buttons[:-1])) + 1
     n_wheel = int(np.count_nonzero(batch.wheel))
-    moving = int(np.count_nonzero((batch.dx != 0) | (batch.dy != 0)))
+    mv = (batch.dx != 0) | (batch.dy != 0)
+    if not dev.mapping.always_drag:
+        mv &= batch.buttons != 0  # motion with no button held moves nothing
+    moving = int(np.count_nonzero(mv))
     out = _Out(moving + n_wheel + n_edges, batch.device_id)
     if n == 0:
         return out.result(pl._seq)
@@ -545,56 +587,60 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     """Free arcball / trackball drag of a relative device, with re-anchoring."""
     cx, cy = run.cx, run.cy
     sx, sy, r2 = dev.sx, dev.sy, d.r2
-    # a crossing is located on the un-anchored path (cheap, a few ulp of |path| off)
-    # and then decided with the exact formula feed uses: u + s * (integer counts)
-    zpath = run.path(sx, sy)
-    r_find = d.radius - (1e-6 + 1e-12 * float(np.abs(zpath[[0, -1]]).max()))
+    # A crossing is the first reading whose cursor u + s * (integer counts), feed's exact
+    # formula, leaves the sphere. The path length L bounds how far the cursor can have
+    # moved (|o_k - o_m| <= L_k - L_m), so from a cursor at distance D inside the rim
+    # every position before the first with L_k >= L_m + D is inside: the search jumps
+    # there (bisect) and tests it exactly; a few jumps per re-anchoring, none missed.
+    # The margin covers the rounding of L and of |o_m|.
+    lens = run.lengths(i0, i1, sx, sy)  # lens[k - i0]: from position i0 to k
+    rad = d.radius
+    margin = 1e-6 + 1e-11 * lens[-1] + 1e-12 * rad
     ux, uy = dev.ux, dev.uy
-    bx = cx.item(i0) - dev.nx
-    by = cy.item(i0) - dev.ny
-    seg_start = [i0]
-    seg_u = [(ux, uy)]
-    seg_base = [(bx, by)]
-    seg_b = [d.b]
-    seg_m9 = [d.m9]
-    p = i0
-    width = 256
-    last = i0
     cxi = cx.item
     cyi = cy.item
+    bx = cxi(i0) - dev.nx
+    by = cyi(i0) - dev.ny
+    seg_start = [i0]
+    seg_ux = [ux]
+    seg_uy = [uy]
+    seg_bx = [bx]
+    seg_by = [by]
+    seg_b = [d.b]
+    seg_m9 = [d.m9]
     reanchor = pl._reanchor
-    anchor = complex(sx * bx - ux, sy * by - uy)
-    while p < i1:
-        e = min(p + width, i1)
-        far = abs(zpath[p + 1 : e + 1] - anchor) > r_find
-        k = far.argmax()
-        if not far[k]:
-            p = e
-            width *= 2
+    sqrt = math.sqrt
+    pos = i0
+    omx = ux + sx * (cxi(pos) - bx)
+    omy = uy + sy * (cyi(pos) - by)
+    hi = i1 - i0 + 1
+    while True:
+        reach = lens[pos - i0] + (rad - sqrt(omx * omx + omy * omy) - margin)
+        k = bisect_left(lens, reach, pos + 1 - i0, hi) + i0
+        if k > i1:
+            break  # the rest of the span stays inside
+        oxk = ux + sx * (cxi(k) - bx)
+        oyk = uy + sy * (cyi(k) - by)
+        if oxk * oxk + oyk * oyk <= r2:
+            pos, omx, omy = k, oxk, oyk  # near the rim but inside: not a crossing
             continue
-        j = p + int(k)
-        oxj = ux + sx * (cxi(j + 1) - bx)
-        oyj = uy + sy * (cyi(j + 1) - by)
-        if oxj * oxj + oyj * oyj <= r2:
-            p = j + 1  # near the rim but inside: not a crossing
-            continue
+        j = k - 1  # the reading that crossed
         if j > i0:
             px = ux + sx * (cxi(j) - bx)
             py = uy + sy * (cyi(j) - by)
         else:
             px, py = dev.ox, dev.oy
-        ux, uy = reanchor(dev, d, px, py, oxj, oyj)
-        bx = cxi(j + 1)
-        by = cyi(j + 1)
-        anchor = complex(sx * bx - ux, sy * by - uy)
+        ux, uy = reanchor(dev, d, px, py, oxk, oyk)
+        bx = cxi(k)
+        by = cyi(k)
         seg_start.append(j)
-        seg_u.append((ux, uy))
-        seg_base.append((bx, by))
+        seg_ux.append(ux)
+        seg_uy.append(uy)
+        seg_bx.append(bx)
+        seg_by.append(by)
         seg_b.append(d.b)
         seg_m9.append(d.m9)
-        width = max(64, (3 * (j - last)) // 2)
-        last = j
-        p = j + 1
+        pos, omx, omy = k, ux, uy
     # the scalar state after the span, exactly as feed leaves it
     nx = int(cx[i1]) - bx
     ny = int(cy[i1]) - by
@@ -611,32 +657,39 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     if mask is not None:
         ncx = ncx[mask]
         ncy = ncy[mask]
+    # Every value is computed with feed's operations in feed's order (a product's or a
+    # sum's two operands may swap: IEEE rounding is commutative), mostly in place.
+    m: Any
+    bq: Any
+    ox: F64
+    oy: F64
     if nseg == 1:
-        ox = ux + sx * (ncx - bx)
-        oy = uy + sy * (ncy - by)
-        m: Any = d.m9
-        bw: Any
-        bbx: Any
-        bby: Any
-        bbz: Any
-        bw, bbx, bby, bbz = d.b
+        ox = np.multiply(ncx - bx, sx)
+        oy = np.multiply(ncy - by, sy)
+        ox += ux
+        oy += uy
+        m = d.m9
+        bq = d.b
     else:
-        lengths = np.diff(np.append(np.asarray(seg_start, np.int64), i1))
-        sid = np.repeat(np.arange(nseg), lengths)
-        if mask is not None:
-            sid = sid[mask]
-        ua = np.asarray(seg_u, np.float64)[sid]
-        ba = np.asarray(seg_base, np.int64)[sid]
-        ox = ua[:, 0] + sx * (ncx - ba[:, 0])
-        oy = ua[:, 1] + sy * (ncy - ba[:, 1])
-        bq = np.asarray(seg_b, np.float64)[sid]
-        bw, bbx, bby, bbz = bq[:, 0], bq[:, 1], bq[:, 2], bq[:, 3]
-        if d.target == 0:  # ego motion: the frame turns with the eye
-            m9 = np.asarray(seg_m9, np.float64)[sid]
-            m = [m9[:, i] for i in range(9)]
+        # each segment's values repeated over its rows (the moving readings in it)
+        bounds = np.asarray([*seg_start, i1], np.int64)
+        if mask is None:
+            cnt = np.diff(bounds)
         else:
-            m = d.m9
-    rho2 = ox * ox + oy * oy
+            cm = np.zeros(i1 - i0 + 1, np.int64)
+            np.cumsum(mask, out=cm[1:])
+            cnt = np.diff(cm[bounds - i0])
+        ox = np.multiply(ncx - np.repeat(np.asarray(seg_bx, np.int64), cnt), sx)
+        oy = np.multiply(ncy - np.repeat(np.asarray(seg_by, np.int64), cnt), sy)
+        ox += np.repeat(np.asarray(seg_ux, np.float64), cnt)
+        oy += np.repeat(np.asarray(seg_uy, np.float64), cnt)
+        bq = np.repeat(np.asarray(seg_b, np.float64), cnt, axis=0).T
+        # ego motion (the eye's drag): the frame turns with the eye
+        m = np.repeat(np.asarray(seg_m9, np.float64), cnt, axis=0).T if d.target == 0 else d.m9
+    tmp: F64 = np.empty_like(ox)
+    rho2 = ox * ox
+    np.multiply(oy, oy, out=tmp)
+    rho2 += tmp
     if d.hyper:
         with np.errstate(divide="ignore", invalid="ignore"):
             z = np.where(
@@ -644,33 +697,56 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
                 np.sqrt(np.maximum(r2 - rho2, 0.0)),
                 0.5 * r2 / np.sqrt(rho2),
             )
-        nn = 1.0 / np.sqrt(rho2 + z * z)
-        vx = ox * nn
-        vy = oy * nn
-        vz = z * nn
+        nn = z * z
+        nn += rho2
+        np.sqrt(nn, out=nn)
+        np.divide(1.0, nn, out=nn)
+        vx = ox
+        vx *= nn
+        vy = oy
+        vy *= nn
+        vz = z
+        vz *= nn
     else:
         k_inv = d.inv_r
-        vx = ox * k_inv
-        vy = oy * k_inv
-        vz = np.sqrt(r2 - rho2) * k_inv
+        vx = ox
+        vx *= k_inv
+        vy = oy
+        vy *= k_inv
+        vz = np.subtract(r2, rho2, out=rho2)
+        np.sqrt(vz, out=vz)
+        vz *= k_inv
     if d.mode == "trackball":
-        hz = vz + 1.0
-        nn = 1.0 / np.sqrt(vx * vx + vy * vy + hz * hz)
-        mw = hz * nn
-        mx = -vy * nn
-        my = vx * nn
+        hz = vz
+        hz += 1.0
+        nn = vx * vx
+        np.multiply(vy, vy, out=tmp)
+        nn += tmp
+        np.multiply(hz, hz, out=tmp)
+        nn += tmp
+        np.sqrt(nn, out=nn)
+        np.divide(1.0, nn, out=nn)
+        mw = hz
+        mw *= nn
+        mx = np.negative(vy, out=vy)
+        mx *= nn
+        my = vx
+        my *= nn
     else:
         mw = vz
-        mx = -vy
+        mx = np.negative(vy, out=vy)
         my = vx
-    wx = m[0] * mx + m[1] * my
-    wy = m[3] * mx + m[4] * my
-    wz = m[6] * mx + m[7] * my
-    q = out.q
-    q[sl, 0] = mw * bw - wx * bbx - wy * bby - wz * bbz
-    q[sl, 1] = mw * bbx + bw * wx + wy * bbz - wz * bby
-    q[sl, 2] = mw * bby + bw * wy + wz * bbx - wx * bbz
-    q[sl, 3] = mw * bbz + bw * wz + wx * bby - wy * bbx
+    # w = M (mx, my, 0): the drag's frame applied to the sphere point's vector part
+    wx = m[0] * mx
+    np.multiply(m[1], my, out=tmp)
+    wx += tmp
+    wy = m[3] * mx
+    np.multiply(m[4], my, out=tmp)
+    wy += tmp
+    wz = m[6] * mx
+    np.multiply(m[7], my, out=tmp)
+    wz += tmp
+    _qmul_into(out.q[sl], mw, wx, wy, wz, bq[0], bq[1], bq[2], bq[3], tmp)
     out.t[sl] = d.t0  # rotation about the target's origin keeps its translation
     _set_last(pl, d, out, sl)
 

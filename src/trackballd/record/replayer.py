@@ -43,11 +43,13 @@ import os
 import queue
 import threading
 import time
+import zipfile
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any, Protocol, TypeVar
 
 import numpy as np
+from numpy.lib import format as npformat
 from numpy.typing import NDArray
 
 from ..controller import Pipeline, PipelineConfig, Pose, PoseBatch, RelativeBatch
@@ -57,7 +59,7 @@ from ..devices.formats.logfile import (
     PoseBlock,
     PoseRecord,
     RelBlock,
-    decode_rel_blocks,
+    decode_rel_columns,
 )
 from ..devices.formats.replay import Pacer, Recording
 from ..devices.readings import RelativeMotion
@@ -135,6 +137,9 @@ def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: s
 # ----- pose columns and sinks -----------------------------------------------------------
 
 
+_COLUMNS = ("seq", "t_ns", "target", "t", "q", "device")
+
+
 class PoseColumns:
     """Poses as arrays, appended chunk by chunk (device ids as indices into `devices`)."""
 
@@ -165,11 +170,12 @@ class PoseColumns:
             self.n += len(seq)
 
     def add_batch(self, pb: PoseBatch) -> None:
+        # kept as they are, not copied: a PoseBatch owns its arrays (feed_batch makes new
+        # ones each call, sized to its poses) and nothing writes to them afterwards
         n = len(pb)
         self.add_arrays(
-            pb.seq.copy(), pb.t_ns.copy(), pb.target.copy(), pb.t.copy(), pb.q.copy(),
-            np.full(n, self._dev(pb.device_id), np.int64),
-        )  # fmt: skip
+            pb.seq, pb.t_ns, pb.target, pb.t, pb.q, np.full(n, self._dev(pb.device_id), np.int64)
+        )
 
     def add_poses(self, poses: list[Pose]) -> None:
         if not poses:
@@ -204,6 +210,12 @@ class PoseColumns:
             d["t"].astype(np.float64), d["q"].astype(np.float64),
             np.full(len(d), self._dev(b.device_id), np.int64),
         )  # fmt: skip
+
+    def chunks(self) -> dict[str, list[NDArray[Any]]]:
+        """What `arrays` would join, column by column, as added (for writing them out
+        without a second copy of every pose in memory)."""
+        cols = list(zip(*self._chunks, strict=True)) if self._chunks else [()] * 6
+        return dict(zip(_COLUMNS, map(list, cols), strict=True))
 
     def arrays(self) -> dict[str, NDArray[Any]]:
         """seq, t_ns, target (N,), t (N, 3), q (N, 4), device (N,) index into `devices`."""
@@ -368,12 +380,32 @@ class NpzPoseSink(MemorySink):
         self.path = path
 
     def close(self) -> None:
-        a = self.columns.arrays()
+        cols = self.columns
         try:
             with open(self.path, "wb") as f:
-                np.savez(f, devices=np.array(self.columns.devices, dtype=str), **a)  # type: ignore[arg-type]
+                if not cols.n:
+                    np.savez(f, devices=np.array(cols.devices, dtype=str), **cols.arrays())  # type: ignore[arg-type]
+                    return
+                # what np.savez writes (the same members, in the same order, .npy format
+                # 1.0, stored), but each column streamed from its chunks: joining them
+                # first would copy every pose once more (~10 % of an hour's replay)
+                with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
+                    _npy_member(z, "devices", [np.array(cols.devices, dtype=str)])
+                    for key, parts in cols.chunks().items():
+                        _npy_member(z, key, parts)
         except OSError as e:
             raise RecordingError(f"cannot write {self.path}: {e.strerror}") from None
+
+
+def _npy_member(z: zipfile.ZipFile, key: str, parts: list[NDArray[Any]]) -> None:
+    """One .npy member of an .npz: the arrays `parts` joined along their first axis."""
+    dtype = parts[0].dtype
+    shape = (sum(len(p) for p in parts), *parts[0].shape[1:])
+    header = {"descr": npformat.dtype_to_descr(dtype), "fortran_order": False, "shape": shape}
+    with z.open(key + ".npy", "w", force_zip64=True) as fid:
+        npformat.write_array_header_1_0(fid, header)
+        for p in parts:
+            fid.write(np.ascontiguousarray(p, dtype).data)
 
 
 class TeeSink:
@@ -481,9 +513,10 @@ class Replayer:
             if self.recorded is not None:
                 self.recorded.add_records([item])
 
-    def _run_rows(self, dev: str, rows: NDArray[np.int64], sink: PoseSink) -> None:
+    def _run_rows(self, dev: str, cols: NDArray[np.int64], sink: PoseSink) -> None:
+        """A run of one device's relative readings, as (7, N) columns `REL_COLUMNS`."""
         st = self.stats
-        n = len(rows)
+        n = cols.shape[1]
         st.readings += n
         head = 0
         if self.engine == "auto" and batch_is_exact(self.pipeline.config, self._initial, dev):
@@ -494,24 +527,22 @@ class Replayer:
             head = 1
         if self.engine == "batch" or (head and n >= self.min_batch):
             if head:
-                self._feed_rows(dev, rows[:1], sink)
-            rest = rows[head:]
-            pb = self.pipeline.feed_batch(
-                RelativeBatch(dev, rest[:, 0], rest[:, 2], rest[:, 3], rest[:, 4], rest[:, 6])
-            )
-            st.batched += len(rest)
+                self._feed_rows(dev, cols[:, :1], sink)
+            t, _, dx, dy, w, _, b = cols[:, head:]  # contiguous: RelativeBatch copies none
+            pb = self.pipeline.feed_batch(RelativeBatch(dev, t, dx, dy, w, b))
+            st.batched += len(t)
             st.poses += len(pb)
             sink.add_batch(pb)
             return
-        self._feed_rows(dev, rows, sink)
+        self._feed_rows(dev, cols, sink)
 
-    def _feed_rows(self, dev: str, rows: NDArray[np.int64], sink: PoseSink) -> None:
+    def _feed_rows(self, dev: str, cols: NDArray[np.int64], sink: PoseSink) -> None:
         st = self.stats
-        n = len(rows)
+        n = cols.shape[1]
         st.fed += n
         for i in range(0, n, _FEED_CHUNK):
             out: list[Pose] = []
-            for t, s, dx, dy, w, hw, b in rows[i : i + _FEED_CHUNK].tolist():
+            for t, s, dx, dy, w, hw, b in zip(*cols[:, i : i + _FEED_CHUNK].tolist(), strict=True):
                 out += self._feed(RelativeMotion(dx, dy, w, hw, b, t_ns=t, seq=s, device_id=dev))
             st.poses += len(out)
             sink.add_poses(out)
@@ -520,10 +551,10 @@ class Replayer:
     def _segments(
         self, should_stop: Callable[[], bool] = lambda: False
     ) -> Iterator[tuple[str, Any, Any]]:
-        """The recording, parsed, in order: (_ROWS, device, rows) for a run of relative
-        readings (at most `max_run`), (_ITEM, line, record) for anything else. Pure
-        parsing: it touches neither the pipeline nor the stats, so it may run in another
-        thread than the one that feeds."""
+        """The recording, parsed, in order: (_ROWS, device, columns) for a run of relative
+        readings (at most `max_run`; (7, N) int64, `REL_COLUMNS`), (_ITEM, line, record)
+        for anything else. Pure parsing: it touches neither the pipeline nor the stats, so
+        it may run in another thread than the one that feeds."""
         parts: list[NDArray[np.int64]] = []
         loose: list[tuple[int, int, int, int, int, int, int]] = []
         raws: list[bytes] = []
@@ -533,10 +564,10 @@ class Replayer:
         def settle() -> None:
             """Pending block bytes or loose readings -> rows, in order."""
             if raws:
-                parts.append(decode_rel_blocks(raws))
+                parts.append(decode_rel_columns(raws))
                 raws.clear()
             if loose:
-                parts.append(np.array(loose, dtype=np.int64).reshape(-1, 7))
+                parts.append(np.array(loose, dtype=np.int64).reshape(-1, 7).T.copy())
                 loose.clear()
 
         def rows() -> NDArray[np.int64] | None:
@@ -545,7 +576,7 @@ class Replayer:
             run_n = 0
             if not parts:
                 return None
-            out = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            out = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
             parts.clear()
             return out
 
@@ -588,22 +619,27 @@ class Replayer:
         sink: PoseSink,
         *,
         should_stop: Callable[[], bool] = lambda: False,
-        overlap: bool = True,
+        overlap: bool | str = False,
     ) -> ReplayStats:
         """Every record as fast as possible; poses to `sink` (closed by the caller).
         `should_stop` is asked after every run and every 256 other records (Ctrl-C ends
         the replay early).
 
-        `overlap`: parse in a second thread while this one feeds the pipeline and the
-        sink (zlib and numpy release the GIL, so the two stages overlap on two cores).
-        The pipeline sees the same segments in the same order either way: the poses
-        are bit for bit those of `overlap=False`."""
+        `overlap` (True or "thread"): parse in a second thread while this one feeds the
+        pipeline and the sink. zlib and numpy release the GIL but the parser's per-line
+        Python does not: an hour took 1.1-1.3x the wall time of one thread, with or
+        without a free second core (bench/results/replay.md), so it is off by default.
+        The pipeline sees the same segments in the same order either way: the poses are
+        bit for bit those of `overlap=False`."""
         st = self.stats
         t0 = time.perf_counter()
         rec = self.recording
         progress = self.progress
-        parsed = self._segments(should_stop)
-        segments = _overlapped(parsed) if overlap else parsed
+        if overlap not in (False, True, "thread"):
+            raise ValueError(f"overlap must be True, False or 'thread', got {overlap!r}")
+        segments: Iterator[tuple[str, Any, Any]] = self._segments(should_stop)
+        if overlap:
+            segments = _overlapped(segments)
         try:
             for k, (kind, a, b) in enumerate(segments, 1):
                 if kind is _ROWS:
