@@ -201,6 +201,18 @@ class _Contact:
     def has(self, u: int) -> bool:
         return getattr(self, _CONTACT_ATTR[u]) is not None
 
+    def pressure_of(self, bits: int) -> float:
+        """Tip Pressure normalised to 0..1 over its logical range (0 without one)."""
+        src = self.pressure
+        if src is None:
+            return 0.0
+        pv = src.get(bits)
+        f = src.field
+        span = f.logical_max - f.logical_min
+        if pv is None or span <= 0:
+            return 0.0
+        return min(1.0, max(0.0, (pv - f.logical_min) / span))
+
 
 _CONTACT_ATTR = {
     U.GD_X: "x",
@@ -726,14 +738,7 @@ class HidDecoder:
             if not down or cid is None:
                 tc.got.append((-1, 0, 0, 0.0))  # counted toward the frame, not a contact
                 continue
-            pressure = 0.0
-            if c.pressure is not None:
-                pv = c.pressure.get(bits)
-                f = c.pressure.field
-                span = f.logical_max - f.logical_min
-                if pv is not None and span > 0:
-                    pressure = min(1.0, max(0.0, (pv - f.logical_min) / span))
-            tc.got.append((cid, self._val(c.x, bits), self._val(c.y, bits), pressure))
+            tc.got.append((cid, self._val(c.x, bits), self._val(c.y, bits), c.pressure_of(bits)))
         if len(tc.got) < tc.expected:
             tc.open = True
             return []
@@ -773,13 +778,7 @@ class HidDecoder:
             st.x = x
         if y is not None:
             st.y = y
-        pressure = 0.0
-        if c.pressure is not None:
-            pv = c.pressure.get(bits)
-            f = c.pressure.field
-            span = f.logical_max - f.logical_min
-            if pv is not None and span > 0:
-                pressure = min(1.0, max(0.0, (pv - f.logical_min) / span))
+        pressure = c.pressure_of(bits)
         if c.tip is not None:
             touching = bool(c.tip.get(bits))
         elif c.touch is not None:
