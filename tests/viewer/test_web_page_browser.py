@@ -303,7 +303,11 @@ class _OtherSite(http.server.BaseHTTPRequestHandler):
 
 def _serve_other_site(daemon_port: int) -> tuple[http.server.HTTPServer, int]:
     handler = type("H", (_OtherSite,), {"daemon_port": daemon_port})
-    srv = http.server.HTTPServer(("127.0.0.1", 0), handler)
+    # Threads, and none waited for: chromium opens spare (preconnect) sockets that send
+    # nothing, and a one-thread server blocked on one made shutdown() wait minutes.
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    srv.daemon_threads = True
+    srv.block_on_close = False
     threading.Thread(target=srv.serve_forever, daemon=True).start()
     return srv, srv.server_address[1]
 
