@@ -39,7 +39,9 @@ from numpy.typing import NDArray
 from ..devices.readings import RelativeMotion
 from ..geometry import Quat, RigTForm
 from .inertia import WINDOW_NS
-from .pose import Pose
+from .manipulator import _matrix
+from .pose import EYE_TARGET, Pose
+from .sphere import sphere_point
 
 if TYPE_CHECKING:
     from .manipulator import _Drag
@@ -583,8 +585,71 @@ def _set_last(pl: Pipeline, d: _Drag, out: _Out, sl: slice) -> None:
     )
 
 
-def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int, out: _Out) -> None:
-    """Free arcball / trackball drag of a relative device, with re-anchoring."""
+def commit_chain(d: _Drag, rims: Sequence[float]) -> list[float]:
+    """`Pipeline._commit_free(d, rx, ry)` for the rim points (rims[2i], rims[2i + 1]) in
+    order, bit for bit (its operations in its order, on floats, without a call, a Quat and
+    a pose per point): returns b after every commit, flat (4 a commit; for the eye,
+    whose frame turns with b, 13: b and then d.m9), and leaves d.b and d.m9 as the last
+    commit leaves them. The manipulator's pose is the caller's."""
+    assert d.pv is None  # turning about a pivot moves the origin: only feed does that
+    sqrt = math.sqrt
+    hyper = d.hyper
+    radius = d.radius
+    trackball = d.mode == "trackball"
+    eye = d.target == EYE_TARGET
+    m = d.m9
+    bw, bx, by, bz = d.b
+    bs: list[float] = []
+    put = bs.extend
+    it = iter(rims)
+    for rx, ry in zip(it, it, strict=True):
+        if hyper:
+            vx, vy, vz = sphere_point(rx, ry, radius, True)
+        else:
+            rr = 1.0 / sqrt(rx * rx + ry * ry)
+            vx = rx * rr
+            vy = ry * rr
+            vz = 0.0
+        if trackball:
+            hz = vz + 1.0
+            n = 1.0 / sqrt(vx * vx + vy * vy + hz * hz)
+            mw = hz * n
+            mx = -vy * n
+            my = vx * n
+        else:
+            mw = vz
+            mx = -vy
+            my = vx
+        wx = m[0] * mx + m[1] * my
+        wy = m[3] * mx + m[4] * my
+        wz = m[6] * mx + m[7] * my
+        qw = mw * bw - wx * bx - wy * by - wz * bz
+        qx = mw * bx + bw * wx + wy * bz - wz * by
+        qy = mw * by + bw * wy + wz * bx - wx * bz
+        qz = mw * bz + bw * wz + wx * by - wy * bx
+        n = 1.0 / sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        bw = qw * n
+        bx = qx * n
+        by = qy * n
+        bz = qz * n
+        if eye:  # the eye's frame turns with it
+            m = _matrix((bw, bx, by, bz), -1.0)
+            put((bw, bx, by, bz, *m))
+        else:
+            put((bw, bx, by, bz))
+    d.b = _new(Quat, (bw, bx, by, bz))
+    d.m9 = m
+    return bs
+
+
+def _crossings(
+    pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int
+) -> tuple[list[float], list[float]]:
+    """Pass 1 of `_rotate_span`, in 2-D: every re-anchoring of readings i0..i1-1, as
+    `feed` would make them. Returns, flat, 6 numbers per crossing (the reading before it,
+    which starts a segment; the new anchor ux, uy; the counts cx, cy there; how many rim
+    coordinates were found up to it) and the rim points rx, ry, in order. Leaves the
+    device's cursor as feed leaves it."""
     cx, cy = run.cx, run.cy
     sx, sy, r2 = dev.sx, dev.sy, d.r2
     # A crossing is the first reading whose cursor u + s * (integer counts), feed's exact
@@ -601,14 +666,10 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     cyi = cy.item
     bx = cxi(i0) - dev.nx
     by = cyi(i0) - dev.ny
-    seg_start = [i0]
-    seg_ux = [ux]
-    seg_uy = [uy]
-    seg_bx = [bx]
-    seg_by = [by]
-    seg_b = [d.b]
-    seg_m9 = [d.m9]
-    reanchor = pl._reanchor
+    segs: list[float] = []
+    put = segs.extend
+    rims: list[float] = []
+    walk = pl._rim_walk
     sqrt = math.sqrt
     pos = i0
     omx = ux + sx * (cxi(pos) - bx)
@@ -619,8 +680,10 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
         k = bisect_left(lens, reach, pos + 1 - i0, hi) + i0
         if k > i1:
             break  # the rest of the span stays inside
-        oxk = ux + sx * (cxi(k) - bx)
-        oyk = uy + sy * (cyi(k) - by)
+        bx_ = cxi(k)
+        by_ = cyi(k)
+        oxk = ux + sx * (bx_ - bx)
+        oyk = uy + sy * (by_ - by)
         if oxk * oxk + oyk * oyk <= r2:
             pos, omx, omy = k, oxk, oyk  # near the rim but inside: not a crossing
             continue
@@ -630,30 +693,42 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
             py = uy + sy * (cyi(j) - by)
         else:
             px, py = dev.ox, dev.oy
-        ux, uy = reanchor(dev, d, px, py, oxk, oyk)
-        bx = cxi(k)
-        by = cyi(k)
-        seg_start.append(j)
-        seg_ux.append(ux)
-        seg_uy.append(uy)
-        seg_bx.append(bx)
-        seg_by.append(by)
-        seg_b.append(d.b)
-        seg_m9.append(d.m9)
+        ux, uy = walk(r2, px, py, oxk, oyk, rims)
+        bx, by = bx_, by_
+        put((j, ux, uy, bx, by, len(rims)))
         pos, omx, omy = k, ux, uy
     # the scalar state after the span, exactly as feed leaves it
     nx = int(cx[i1]) - bx
     ny = int(cy[i1]) - by
+    if rims:
+        dev.ux, dev.uy = ux, uy
     dev.nx, dev.ny = nx, ny
     dev.ox = ux + sx * nx
     dev.oy = uy + sy * ny
+    return segs, rims
 
+
+def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int, out: _Out) -> None:
+    """Free arcball / trackball drag of a relative device, with re-anchoring.
+
+    Three passes: the crossings and their rim points, in 2-D (where the cursor leaves
+    the sphere does not depend on the rotation: `_crossings`), the commits at all rim
+    points (`commit_chain`), then the poses of all readings, all segments at once."""
+    cx, cy = run.cx, run.cy
+    sx, sy, r2 = dev.sx, dev.sy, d.r2
+    ux0, uy0 = dev.ux, dev.uy
+    bx0 = int(cx[i0]) - dev.nx
+    by0 = int(cy[i0]) - dev.ny
+    segs, rims = _crossings(pl, dev, d, run, i0, i1)
+    b0, m0 = d.b, d.m9
+    nseg = len(segs) // 6 + 1
+    if nseg > 1:
+        bs = commit_chain(d, rims)
     sl, mask = _rows(pl, d, run, i0, i1, out)
     if sl.stop == sl.start:
         return
     ncx = cx[i0 + 1 : i1 + 1]
     ncy = cy[i0 + 1 : i1 + 1]
-    nseg = len(seg_start)
     if mask is not None:
         ncx = ncx[mask]
         ncy = ncy[mask]
@@ -664,28 +739,46 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     ox: F64
     oy: F64
     if nseg == 1:
-        ox = np.multiply(ncx - bx, sx)
-        oy = np.multiply(ncy - by, sy)
-        ox += ux
-        oy += uy
-        m = d.m9
-        bq = d.b
+        ox = np.multiply(ncx - bx0, sx)
+        oy = np.multiply(ncy - by0, sy)
+        ox += ux0
+        oy += uy0
+        m = m0
+        bq = b0
     else:
-        # each segment's values repeated over its rows (the moving readings in it)
-        bounds = np.asarray([*seg_start, i1], np.int64)
+        # A table of each segment's values (a column each, the first's from before the
+        # span): anchor counts, anchor offset, b (and the eye's frame, which turns with
+        # b), repeated over the segment's rows (its moving readings). The counts are
+        # exact in float64, so (counts - anchor) is the integer feed multiplies by s.
+        sg = np.array(segs, np.float64).reshape(-1, 6)
+        ends = sg[:, 5].astype(np.intp)
+        ends //= 2
+        ends -= 1  # each crossing's last commit
+        eye = d.target == EYE_TARGET
+        tab = np.empty((17 if eye else 8, nseg))
+        tab[:8, 0] = (bx0, by0, ux0, uy0, *b0)
+        tab[:4, 1:] = sg[:, (3, 4, 1, 2)].T
+        cb = np.array(bs, np.float64).reshape(-1, 13 if eye else 4)[ends].T
+        tab[4:, 1:] = cb
+        if eye:
+            tab[8:, 0] = m0
+        bounds = np.empty(nseg + 1, np.int64)
+        bounds[0], bounds[1:-1], bounds[-1] = i0, sg[:, 0], i1
         if mask is None:
             cnt = np.diff(bounds)
         else:
             cm = np.zeros(i1 - i0 + 1, np.int64)
             np.cumsum(mask, out=cm[1:])
             cnt = np.diff(cm[bounds - i0])
-        ox = np.multiply(ncx - np.repeat(np.asarray(seg_bx, np.int64), cnt), sx)
-        oy = np.multiply(ncy - np.repeat(np.asarray(seg_by, np.int64), cnt), sy)
-        ox += np.repeat(np.asarray(seg_ux, np.float64), cnt)
-        oy += np.repeat(np.asarray(seg_uy, np.float64), cnt)
-        bq = np.repeat(np.asarray(seg_b, np.float64), cnt, axis=0).T
-        # ego motion (the eye's drag): the frame turns with the eye
-        m = np.repeat(np.asarray(seg_m9, np.float64), cnt, axis=0).T if d.target == 0 else d.m9
+        rep = np.repeat(tab, cnt, axis=1)
+        ox = np.subtract(ncx, rep[0])
+        ox *= sx
+        ox += rep[2]
+        oy = np.subtract(ncy, rep[1])
+        oy *= sy
+        oy += rep[3]
+        bq = rep[4:8]
+        m = rep[8:] if eye else m0
     tmp: F64 = np.empty_like(ox)
     rho2 = ox * ox
     np.multiply(oy, oy, out=tmp)

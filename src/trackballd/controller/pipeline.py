@@ -869,16 +869,48 @@ class Pipeline:
         drag starts there with zero rotation, so the pose is a continuous function
         of the cursor's path however the path is cut into readings.
         """
-        man = self._m
-        r2 = d.r2
-        free = d.axis is None
+        rims: list[float] = []
+        ox, oy = self._rim_walk(d.r2, px, py, ox, oy, rims)
+        if d.axis is None:
+            for i in range(0, len(rims), 2):
+                self._commit_free(d, rims[i], rims[i + 1])
+        else:
+            man = self._m
+            for i in range(0, len(rims), 2):
+                rx, ry = rims[i], rims[i + 1]
+                if d.hyper:
+                    v = man._sphere_vec(d, rx, ry)
+                else:
+                    rr = math.sqrt(rx * rx + ry * ry)
+                    v = man._constrain(d, (rx / rr, ry / rr, 0.0))
+                if v is not None and d.v1 is not None:
+                    man._rotate_vecs(d, d.v1, v)
+                man._rebase(d, 0.0, 0.0)
+        dev.nx = 0
+        dev.ny = 0
+        dev.ux = ox
+        dev.uy = oy
+        return ox, oy
+
+    @staticmethod
+    def _rim_walk(
+        r2: float, px: float, py: float, ox: float, oy: float, rims: list[float]
+    ) -> tuple[float, float]:
+        """The 2-D half of `_reanchor`: the cursor went from p (inside the circle of squared
+        radius r2) to o (outside). Appends each rim crossing rx, ry to `rims` (more than
+        one when the remainder is still outside) and returns the remainder, inside.
+
+        None of it depends on the rotation, which is why the batch path can find every
+        crossing of a span first and commit them all afterwards.
+        """
+        sqrt = math.sqrt
         while True:
             ddx = ox - px
             ddy = oy - py
             a = ddx * ddx + ddy * ddy
             b = 2.0 * (px * ddx + py * ddy)
             c = px * px + py * py - r2  # <= 0: p is inside
-            sq = math.sqrt(max(b * b - 4.0 * a * c, 0.0))
+            sq = sqrt(max(b * b - 4.0 * a * c, 0.0))
             # the root in [0, 1], in the form that does not cancel
             if b >= 0.0:
                 q = -0.5 * (b + sq)
@@ -888,27 +920,13 @@ class Pipeline:
             s = min(max(s, 0.0), 1.0)
             rx = px + s * ddx
             ry = py + s * ddy
-            if free:
-                self._commit_free(d, rx, ry)
-            else:
-                if d.hyper:
-                    v = man._sphere_vec(d, rx, ry)
-                else:
-                    rr = math.sqrt(rx * rx + ry * ry)
-                    v = man._constrain(d, (rx / rr, ry / rr, 0.0))
-                if v is not None and d.v1 is not None:
-                    man._rotate_vecs(d, d.v1, v)
-                man._rebase(d, 0.0, 0.0)
+            rims.append(rx)
+            rims.append(ry)
             ox -= rx
             oy -= ry
-            px = py = 0.0
             if ox * ox + oy * oy <= r2:
-                break
-        dev.nx = 0
-        dev.ny = 0
-        dev.ux = ox
-        dev.uy = oy
-        return ox, oy
+                return ox, oy
+            px = py = 0.0
 
     def _commit_free(self, d: _Drag, rx: float, ry: float) -> None:
         """Pose at rim point (rx, ry) of a free relative drag becomes the drag's new start,
