@@ -367,17 +367,16 @@ class _Run:
         self.moving = (dx != 0) | (dy != 0)
         self.t_ns = batch.t_ns[c0:c1]
 
-    def lengths(self, i0: int, i1: int, sx: float, sy: float) -> list[float]:
-        """The cursor's path length over readings i0..i0+k-1 (k = 0..i1-i0), in pixels."""
-        x = np.multiply(self.dx[i0:i1], sx)
-        y = np.multiply(self.dy[i0:i1], sy)
-        x *= x
-        y *= y
-        x += y
-        np.sqrt(x, out=x)
+    def lengths(self, i0: int, i1: int, gain: float) -> list[float]:
+        """The cursor's path length over readings i0..i0+k-1 (k = 0..i1-i0), in pixels, for
+        a cursor moving `gain` pixels a count on either axis."""
+        dx, dy = self.dx[i0:i1], self.dy[i0:i1]
+        x = dx * dx
+        x += dy * dy
         a = np.empty(i1 - i0 + 1)
         a[0] = 0.0
-        np.cumsum(x, out=a[1:])
+        np.cumsum(np.sqrt(x), out=a[1:])
+        a *= gain
         return a.tolist()
 
     def reading(self, j: int) -> RelativeMotion:
@@ -646,60 +645,65 @@ def _crossings(
     pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int
 ) -> tuple[list[float], list[float]]:
     """Pass 1 of `_rotate_span`, in 2-D: every re-anchoring of readings i0..i1-1, as
-    `feed` would make them. Returns, flat, 6 numbers per crossing (the reading before it,
-    which starts a segment; the new anchor ux, uy; the counts cx, cy there; how many rim
-    coordinates were found up to it) and the rim points rx, ry, in order. Leaves the
+    `feed` would make them. Returns the segments between them, 6 numbers each, flat: the
+    anchor's counts cx, cy and offset ux, uy; the segment's first reading (the crossing's,
+    from i0; 0 for the first segment, which starts where the span does); how many rim
+    points were committed before it. Then the rim points rx, ry, in order. Leaves the
     device's cursor as feed leaves it."""
-    cx, cy = run.cx, run.cy
     sx, sy, r2 = dev.sx, dev.sy, d.r2
     # A crossing is the first reading whose cursor u + s * (integer counts), feed's exact
     # formula, leaves the sphere. The path length L bounds how far the cursor can have
     # moved (|o_k - o_m| <= L_k - L_m), so from a cursor at distance D inside the rim
     # every position before the first with L_k >= L_m + D is inside: the search jumps
     # there (bisect) and tests it exactly; a few jumps per re-anchoring, none missed.
-    # The margin covers the rounding of L and of |o_m|.
-    lens = run.lengths(i0, i1, sx, sy)  # lens[k - i0]: from position i0 to k
-    rad = d.radius
-    margin = 1e-6 + 1e-11 * lens[-1] + 1e-12 * rad
+    # The margin covers the rounding of L and of |o_m|. (|sx| = |sy|: the gain.)
+    lens = run.lengths(i0, i1, abs(sx))  # lens[k]: from position i0 to i0 + k
+    n = i1 - i0
+    rad = d.radius - (1e-6 + 1e-11 * lens[-1] + 1e-12 * d.radius)
     ux, uy = dev.ux, dev.uy
-    cxi = cx.item
-    cyi = cy.item
-    bx = cxi(i0) - dev.nx
-    by = cyi(i0) - dev.ny
-    segs: list[float] = []
+    cxi = run.cx[i0:].item  # positions from i0 on
+    cyi = run.cy[i0:].item
+    bx = cxi(0) - dev.nx  # the anchor's counts
+    by = cyi(0) - dev.ny
+    segs: list[float] = [bx, by, ux, uy, 0, 0]
     put = segs.extend
     rims: list[float] = []
     walk = pl._rim_walk
     sqrt = math.sqrt
-    pos = i0
-    omx = ux + sx * (cxi(pos) - bx)
-    omy = uy + sy * (cyi(pos) - by)
-    hi = i1 - i0 + 1
+    bisect = bisect_left
+    pos = 0
+    omx = ux + sx * dev.nx  # the cursor at pos
+    omy = uy + sy * dev.ny
     while True:
-        reach = lens[pos - i0] + (rad - sqrt(omx * omx + omy * omy) - margin)
-        k = bisect_left(lens, reach, pos + 1 - i0, hi) + i0
-        if k > i1:
+        k = bisect(lens, lens[pos] + (rad - sqrt(omx * omx + omy * omy)), pos + 1)
+        if k > n:
             break  # the rest of the span stays inside
         bx_ = cxi(k)
         by_ = cyi(k)
         oxk = ux + sx * (bx_ - bx)
         oyk = uy + sy * (by_ - by)
         if oxk * oxk + oyk * oyk <= r2:
-            pos, omx, omy = k, oxk, oyk  # near the rim but inside: not a crossing
+            pos = k  # near the rim but inside: not a crossing
+            omx = oxk
+            omy = oyk
             continue
         j = k - 1  # the reading that crossed
-        if j > i0:
+        if j:
             px = ux + sx * (cxi(j) - bx)
             py = uy + sy * (cyi(j) - by)
         else:
-            px, py = dev.ox, dev.oy
+            px = dev.ox
+            py = dev.oy
         ux, uy = walk(r2, px, py, oxk, oyk, rims)
-        bx, by = bx_, by_
-        put((j, ux, uy, bx, by, len(rims)))
-        pos, omx, omy = k, ux, uy
+        bx = bx_
+        by = by_
+        put((bx, by, ux, uy, j, len(rims) >> 1))
+        pos = k
+        omx = ux
+        omy = uy
     # the scalar state after the span, exactly as feed leaves it
-    nx = int(cx[i1]) - bx
-    ny = int(cy[i1]) - by
+    nx = cxi(n) - bx
+    ny = cyi(n) - by
     if rims:
         dev.ux, dev.uy = ux, uy
     dev.nx, dev.ny = nx, ny
@@ -714,21 +718,18 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     Three passes: the crossings and their rim points, in 2-D (where the cursor leaves
     the sphere does not depend on the rotation: `_crossings`), the commits at all rim
     points (`commit_chain`), then the poses of all readings, all segments at once."""
-    cx, cy = run.cx, run.cy
+    b0 = d.b
+    m0 = d.m9
     sx, sy, r2 = dev.sx, dev.sy, d.r2
-    ux0, uy0 = dev.ux, dev.uy
-    bx0 = int(cx[i0]) - dev.nx
-    by0 = int(cy[i0]) - dev.ny
     segs, rims = _crossings(pl, dev, d, run, i0, i1)
-    b0, m0 = d.b, d.m9
-    nseg = len(segs) // 6 + 1
+    nseg = len(segs) // 6
     if nseg > 1:
         bs = commit_chain(d, rims)
     sl, mask = _rows(pl, d, run, i0, i1, out)
     if sl.stop == sl.start:
         return
-    ncx = cx[i0 + 1 : i1 + 1]
-    ncy = cy[i0 + 1 : i1 + 1]
+    ncx = run.cx[i0 + 1 : i1 + 1]  # the counts after each reading
+    ncy = run.cy[i0 + 1 : i1 + 1]
     if mask is not None:
         ncx = ncx[mask]
         ncy = ncy[mask]
@@ -739,38 +740,32 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     ox: F64
     oy: F64
     if nseg == 1:
-        ox = np.multiply(ncx - bx0, sx)
-        oy = np.multiply(ncy - by0, sy)
-        ox += ux0
-        oy += uy0
+        ox = np.multiply(ncx - segs[0], sx)
+        oy = np.multiply(ncy - segs[1], sy)
+        ox += segs[2]
+        oy += segs[3]
         m = m0
         bq = b0
     else:
-        # A table of each segment's values (a column each, the first's from before the
-        # span): anchor counts, anchor offset, b (and the eye's frame, which turns with
-        # b), repeated over the segment's rows (its moving readings). The counts are
-        # exact in float64, so (counts - anchor) is the integer feed multiplies by s.
-        sg = np.array(segs, np.float64).reshape(-1, 6)
-        ends = sg[:, 5].astype(np.intp)
-        ends //= 2
-        ends -= 1  # each crossing's last commit
+        # A table of each segment's values (a row each): the anchor's counts and offset,
+        # b (and the eye's frame, which turns with b) before the segment, repeated over
+        # its rows (its moving readings). The counts are exact in float64, so (counts -
+        # anchor) is the integer feed multiplies by s.
         eye = d.target == EYE_TARGET
-        tab = np.empty((17 if eye else 8, nseg))
-        tab[:8, 0] = (bx0, by0, ux0, uy0, *b0)
-        tab[:4, 1:] = sg[:, (3, 4, 1, 2)].T
-        cb = np.array(bs, np.float64).reshape(-1, 13 if eye else 4)[ends].T
-        tab[4:, 1:] = cb
-        if eye:
-            tab[8:, 0] = m0
-        bounds = np.empty(nseg + 1, np.int64)
-        bounds[0], bounds[1:-1], bounds[-1] = i0, sg[:, 0], i1
+        sg = np.array(segs, np.float64).reshape(nseg, 6)
+        cb = np.array([*b0, *m0, *bs] if eye else [*b0, *bs], np.float64)
+        cb = cb.reshape(-1, 13 if eye else 4)[sg[:, 5].astype(np.intp)]
+        tab = np.empty((nseg, 17 if eye else 8))
+        tab[:, :4] = sg[:, :4]
+        tab[:, 4:] = cb
+        bounds = sg[:, 4].astype(np.intp)
         if mask is None:
-            cnt = np.diff(bounds)
+            cnt = np.diff(bounds, append=i1 - i0)
         else:
             cm = np.zeros(i1 - i0 + 1, np.int64)
             np.cumsum(mask, out=cm[1:])
-            cnt = np.diff(cm[bounds - i0])
-        rep = np.repeat(tab, cnt, axis=1)
+            cnt = np.diff(cm[bounds], append=cm[-1])
+        rep = np.repeat(tab.T, cnt, axis=1)
         ox = np.subtract(ncx, rep[0])
         ox *= sx
         ox += rep[2]
@@ -778,6 +773,7 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
         oy *= sy
         oy += rep[3]
         bq = rep[4:8]
+        # ego motion (the eye's drag): the frame turns with the eye
         m = rep[8:] if eye else m0
     tmp: F64 = np.empty_like(ox)
     rho2 = ox * ox

@@ -910,14 +910,20 @@ class Pipeline:
             a = ddx * ddx + ddy * ddy
             b = 2.0 * (px * ddx + py * ddy)
             c = px * px + py * py - r2  # <= 0: p is inside
-            sq = sqrt(max(b * b - 4.0 * a * c, 0.0))
+            disc = b * b - 4.0 * a * c
+            # (the clamps are max(x, 0.0) and min(x, 1.0) to the bit, -0.0 and nan too,
+            # without the calls: the batch path runs this at every crossing)
+            sq = sqrt(0.0 if disc < 0.0 else disc)
             # the root in [0, 1], in the form that does not cancel
             if b >= 0.0:
                 q = -0.5 * (b + sq)
                 s = c / q if q != 0.0 else 0.0
             else:
                 s = 0.5 * (sq - b) / a
-            s = min(max(s, 0.0), 1.0)
+            if s < 0.0:
+                s = 0.0
+            elif s > 1.0:
+                s = 1.0
             rx = px + s * ddx
             ry = py + s * ddy
             rims.append(rx)
