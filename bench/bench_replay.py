@@ -242,8 +242,14 @@ def _stages(log: Path, cfg: PipelineConfig, tmp: Path) -> tuple[list[list[str]],
         pl = Pipeline(cfg)
         return [pl.feed_batch(RelativeBatch(d, r[0], r[2], r[3], r[4], r[6])) for d, r in runs]
 
-    t_feed, pbs = cpu(feed)
-    pbs = list(pbs)  # type: ignore[call-overload]
+    # the stage issue #18 sets a goal for (<= 0.3 s): a median of 5, not a best of 2
+    pbs = feed()
+    feeds = []
+    for _ in range(5):
+        c0 = time.process_time()
+        feed()
+        feeds.append(time.process_time() - c0)
+    t_feed = statistics.median(feeds)
 
     def keep() -> MemorySink:
         m = MemorySink()
@@ -268,7 +274,7 @@ def _stages(log: Path, cfg: PipelineConfig, tmp: Path) -> tuple[list[list[str]],
     rows = [
         ["read the log, decode block lines (`Recording.items`)", f"{t_items:.2f} s"],
         ["+ block bytes -> (7, N) reading columns (`_segments`)", f"{t_segs:.2f} s"],
-        ["pipeline: feed_batch on those columns", f"{t_feed:.2f} s"],
+        ["pipeline: feed_batch on those columns (median of 5)", f"{t_feed:.2f} s"],
         ["keep the poses (MemorySink, no copy)", f"{t_mem:.2f} s"],
         ["write them as .npz (`NpzPoseSink.close`, streamed)", f"{t_npz:.2f} s"],
         ["JSON lines: format the poses' q (repr of 4 floats a pose)", f"{t_q:.2f} s"],

@@ -11,15 +11,23 @@ a different order), at millions of readings per second:
   where `n` is an exact integer count since the drag's anchor (cumulative sums
   in int64), which is also how `feed` computes it, so both paths see the same
   cursor bit for bit and re-anchor at the same readings.
-- Re-anchoring makes segments sequential. Each segment's end (the first
-  reading whose cursor leaves the sphere) is found by jumping along the
-  cursor's path length: no position before the one where the path has grown by
-  the cursor's distance to the rim can be outside, so a bisect on the path
-  length's running sum lands near the crossing in a few jumps, each tested with
-  feed's exact formula. The crossing reading itself is handled by the scalar
-  `Pipeline._reanchor`, the same code `feed` runs. Only the segments are looped
-  over in Python; the sphere mapping, the quaternions and the composition with
-  each segment's start pose run over whole spans, in place.
+- Re-anchoring makes segments sequential, but only in 2-D: where the cursor
+  leaves the sphere, the rim point and the new anchor do not depend on the
+  rotation. So a free drag's span takes three passes. (1) `_crossings`: each
+  segment's end (the first reading whose cursor leaves the sphere) is found by
+  jumping along the cursor's path length (no position before the one where the
+  path has grown by the cursor's distance to the rim can be outside, so a
+  bisect on the path length's running sum lands on the crossing, nearly always
+  in one jump), tested with feed's exact formula; the rim points and the
+  remainder come from `Pipeline._rim_walk`, the code `feed`'s `_reanchor`
+  runs. (2) `commit_chain`: the commits at all rim points, `_commit_free`'s
+  operations in one loop on floats (each start rotation is the normalised
+  product of the one before: sequential, and normalisation does not associate,
+  so there is no exact parallel scan). (3) The sphere mapping, the quaternions
+  and the composition with each segment's start rotation over the whole span,
+  the segments' values repeated from one table. Python is per crossing (about
+  2 us of float arithmetic on this VM, most of what is left of the time on a
+  fast spin), numpy per span and per reading.
 - Rolling drags multiply per-reading rotations: a blocked parallel prefix
   product (Python loops over the block length only).
 """
