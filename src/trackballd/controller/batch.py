@@ -375,9 +375,11 @@ class _Run:
         self.moving = (dx != 0) | (dy != 0)
         self.t_ns = batch.t_ns[c0:c1]
 
-    def lengths(self, i0: int, i1: int, gain: float) -> list[float]:
+    def lengths(self, i0: int, i1: int, gain: float) -> memoryview:
         """The cursor's path length over readings i0..i0+k-1 (k = 0..i1-i0), in pixels, for
-        a cursor moving `gain` pixels a count on either axis."""
+        a cursor moving `gain` pixels a count on either axis. A memoryview: indexing it
+        gives floats, so bisect works on it, and it is made without a float per reading
+        (`tolist` was a third of the crossing search; a crossing probes a dozen)."""
         dx, dy = self.dx[i0:i1], self.dy[i0:i1]
         x = dx * dx
         x += dy * dy
@@ -385,7 +387,7 @@ class _Run:
         a[0] = 0.0
         np.cumsum(np.sqrt(x), out=a[1:])
         a *= gain
-        return a.tolist()
+        return a.data
 
     def reading(self, j: int) -> RelativeMotion:
         return self.batch.reading(self.c0 + j)
