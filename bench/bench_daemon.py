@@ -342,12 +342,14 @@ def run() -> str:
     overshoot = sleep_overshoot_us()
     rows = []
     for rate in (1000, 8000):
-        bare, bare_cpu = bare_relay(rate, DURATION_S)
-        b50, b99 = statistics.median(bare), _pct(bare, 99)
         for label, device, kw in [
             *((lbl, dev, {}) for dev, lbl in DEVICES.items()),
             *peers(),
         ]:
+            # The peer right before each row: on a shared VM the load drifts within a
+            # minute, and a relay measured once per rate flattered or blamed later rows.
+            bare, bare_cpu = bare_relay(rate, DURATION_S)
+            b50, b99 = statistics.median(bare), _pct(bare, 99)
             dm = daemon_run(rate, DURATION_S, device, **kw)
             rows.append(
                 [
@@ -383,13 +385,13 @@ def run() -> str:
         "with their scheduled time, so the simulator's own sleep overshoot counts too: "
         f"a 200 us sleep ends a median {overshoot:.0f} us late on this VM (1 us timer "
         "slack). *Serial pty*: a writer process on a real pty, read by the real pyserial "
-        "transport. Bare relay = producer process -> blocking Unix datagram -> relay "
-        "process -> receiver, same rate, same run; bare CPU is the producer's and the "
-        "relay's, each waking once per message. The simulator generates its readings "
-        "in the device thread, so that thread's CPU is the simulator's, not a real "
-        "device's read loop. Poses at the client: the newest per coalescing window "
-        "(latest wins; the rest are counted as superseded). Readings taken / dropped: "
-        "what the daemon's pipeline took, from its log at exit, and what the writer "
+        "transport. Bare relay = producer process -> blocking Unix datagram -> relay process ->"
+        " receiver, same rate, measured right before each row; bare CPU is the producer's and "
+        "the relay's, each waking once per message. The simulator generates its readings in the"
+        " device thread, so that thread's CPU is the simulator's, not a real device's read "
+        "loop. Poses at the client: the newest per coalescing window (latest wins; the rest are"
+        " counted as superseded). Readings taken / dropped: what the daemon's pipeline took, "
+        "from its log at exit, and what the writer "
         "wrote (or the simulator skipped) beyond that.\n\n"
         + table(
             [
