@@ -15,7 +15,8 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "trackballd"
 
-# What each top-level package may import (besides itself, errors and __version__).
+# What each top-level package may import (besides itself, errors, __version__ and _lazy,
+# the helper packages use to load their re-exports on first use).
 ALLOWED = {
     "geometry": set(),
     "devices": set(),
@@ -27,7 +28,7 @@ ALLOWED = {
     "daemon": {"geometry", "devices", "controller", "stream", "config", "record"},
     "cli": {"geometry", "devices", "controller", "stream", "config", "record", "daemon", "viewer"},
 }
-ALWAYS = {"errors", "__version__"}
+ALWAYS = {"errors", "__version__", "_lazy"}
 BACKENDS = {"hid", "serial", "evdev", "sim"}
 DEVICE_CORE = {"readings", "base", "urls"}
 IO_MODULES = {"backend", "transport", "device", "virtual", "listing"}

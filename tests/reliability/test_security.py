@@ -175,12 +175,12 @@ def test_control_messages_are_size_capped(daemon: DaemonFactory) -> None:
 FORBIDDEN_CALLS = {"eval", "exec", "compile", "__import__", "input"}
 FORBIDDEN_MODULES = {"pickle", "cPickle", "dill", "marshal", "shelve", "yaml", "jsonpickle"}
 # importlib.import_module only where the name comes from a fixed table in the same file:
-# the CLI's COMMANDS, the device URL schemes' BACKENDS, the viewer's lazy _EXPORTS, the
-# moved modules' MOVED.
+# the CLI's COMMANDS, the device URL schemes' BACKENDS, the moved modules' MOVED; and
+# _lazy.py, from the table of its own submodules a package __init__ passes it.
 IMPORT_MODULE_ALLOWED = {
+    "_lazy.py",
     "cli/main.py",
     "devices/urls.py",
-    "viewer/__init__.py",
     "devices/_moved.py",
 }
 

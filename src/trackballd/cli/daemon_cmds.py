@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 import logging
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..config import Config, load_config, overrides_from_dotted
-from ..devices.sim.gestures import BUILTINS
 from ..errors import ConfigError
 from .options import host_port
 
+if TYPE_CHECKING:
+    from ..config import Config
+
 log = logging.getLogger("trackballd")
 
-EPILOG = f"""\
+EPILOG = """\
 device URLs (repeat --device for several; default: the simulated device sim://demo):
   hid://VID:PID[:SERIAL]            a HID mouse, trackball, tablet or 3D mouse
                                     (list them with 'trackballd devices')
@@ -23,7 +23,7 @@ device URLs (repeat --device for several; default: the simulated device sim://de
   serial:///dev/ttyUSB0?protocol=auto   a serial trackball (microsoft, logitech, intellimouse,
                                     mousesystems, sun, text, or auto-detect)
   sim://circle?rate=1000&seed=1     the simulated device
-                                    ({", ".join(BUILTINS)})
+                                    ({builtins})
   replay://session.jsonl            a recording, replayed in real time
   URL#ID                            any of them under the device id ID (default: the URL
                                     without its options), e.g. two of one kind:
@@ -35,13 +35,14 @@ configuration layers: defaults < /etc/trackballd/config.toml < ~/.config/trackba
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..devices.sim.gestures import BUILTINS
+
     p = sub.add_parser(
         "run",
-        help="run the daemon: read devices, stream poses",
         description="Read the configured pointing devices, turn their motion into rigid-body "
         "poses and stream them to clients (trackballd view, trackballd tail, opentrack, "
         "libspnav applications, web pages, OSC tools).",
-        epilog=EPILOG,
+        epilog=EPILOG.format(builtins=", ".join(BUILTINS)),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", type=Path, metavar="FILE", help="configuration file (TOML)")
@@ -118,14 +119,20 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     if args.osc:
         flags["outputs.osc.enabled"] = True
         flags["outputs.osc.send_to"] = args.osc if ":" in args.osc else f"127.0.0.1:{args.osc}"
+    from ..config import overrides_from_dotted
+
     return overrides_from_dotted(flags)
 
 
 def load(args: argparse.Namespace) -> Config:
+    from ..config import load_config
+
     return load_config(args.config, _overrides(args))
 
 
 def run(args: argparse.Namespace) -> int:
+    import asyncio
+
     from ..daemon import Daemon
 
     config = load(args)

@@ -27,7 +27,6 @@ DEFAULT_OUT = Path("out/demo.gif")
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
-        help="the daemon on the simulated device, with the viewer (what 'make run' runs)",
         description="Start 'trackballd run' on the simulated device (sim://demo) and watch its "
         "pose stream: in a viewer window when a display exists, otherwise rendered "
         "headless (EGL) to an animated GIF.",

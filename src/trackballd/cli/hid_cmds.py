@@ -18,23 +18,21 @@ import argparse
 import json
 import logging
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..devices.formats.hidrecorder import HidRecording, parse_hid_recording
-from ..devices.hid.backend import BACKEND_MODULES, DEFAULT_BACKEND
-from ..devices.hid.decoder import KIND_LABELS, HidDecoder
-from ..devices.hid.descriptor import ReportDescriptor
-from ..devices.hid.profiles import get_profile, profile_for
-from ..devices.readings import AbsolutePosition, Contacts, Motion, MultiAxis, RelativeMotion
 from ..errors import DescriptorError, DeviceError, LogFormatError, ReportError
+
+if TYPE_CHECKING:
+    from ..devices.readings import Contacts, Motion
 
 log = logging.getLogger(__name__)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..devices.hid.backend import BACKEND_MODULES, DEFAULT_BACKEND
+
     p = sub.add_parser(
         "devices",
-        help="list HID pointing devices and whether trackballd may open them",
         description=(
             "List HID pointing devices (mice, trackballs, touchpads, tablets, 3D mice) with "
             "VID:PID, name, path, kind, the fields their report descriptor declares, the URL "
@@ -61,7 +59,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     d = sub.add_parser(
         "decode",
-        help="decode a hid-recorder file into JSON readings",
         description=(
             "Decode a hid-recorder file (R:, N:, I:, E: lines as the Linux HID tools write "
             "them) with its own report descriptor and print one JSON reading per line. "
@@ -108,6 +105,7 @@ def run_devices(args: argparse.Namespace) -> int:
         udev_rule_line,
         udev_rules_text,
     )
+    from ..devices.hid.decoder import KIND_LABELS
 
     if args.udev_rules:
         sys.stdout.write(udev_rules_text())
@@ -194,6 +192,8 @@ def run_devices(args: argparse.Namespace) -> int:
 
 def reading_json(r: Motion | Contacts) -> dict[str, Any]:
     """The JSON object `trackballd decode` prints for one reading."""
+    from ..devices.readings import AbsolutePosition, Contacts, MultiAxis, RelativeMotion
+
     if isinstance(r, Contacts):
         return {
             "t_ns": r.t_ns,
@@ -260,7 +260,11 @@ def _read_text(path: str) -> str:
 
 
 def run_decode(args: argparse.Namespace) -> int:
+    from ..devices.formats.hidrecorder import HidRecording, parse_hid_recording
     from ..devices.formats.replay import detect_format
+    from ..devices.hid.decoder import HidDecoder
+    from ..devices.hid.descriptor import ReportDescriptor
+    from ..devices.hid.profiles import get_profile, profile_for
 
     path = args.file
     text = _read_text(path)

@@ -23,8 +23,6 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from ..config import user_config_path
-from ..devices.hid.backend import udev_rules_text
 from ..errors import ConfigError
 
 UDEV_RULES_DIR = Path("/etc/udev/rules.d")
@@ -76,6 +74,8 @@ class Step:
 
 def xdg_config_home() -> Path:
     """The directory `user_config_path` and systemd's user units live in."""
+    from ..config import user_config_path
+
     user = user_config_path()
     if user is None:
         raise ConfigError("no home directory: cannot install the user's files")
@@ -99,6 +99,8 @@ def plan(
     config_home = config_home or xdg_config_home()
     steps = []
     if udev:
+        from ..devices.hid.backend import udev_rules_text
+
         steps.append(
             Step(
                 "udev rule (hidraw access for the user at the seat)",
@@ -196,7 +198,6 @@ def apply(steps: list[Step], *, dry_run: bool, out: object = None) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "install",
-        help="install the udev rule, the systemd user unit, the example config",
         description=(
             "Copy the files trackballd ships in its package to where the system reads them: "
             f"--udev the rule {UDEV_RULES_DIR / RULE_NAME} (needs root: run it with sudo, or "

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import os
-from pathlib import Path
 
 from ..errors import ConfigError
 from ..stream.paths import parse_hostport
@@ -40,7 +39,8 @@ def read_token(args: argparse.Namespace) -> str | None:
         return str(inline)
     if args.token_file:
         try:
-            token = Path(args.token_file).read_text(encoding="utf-8").strip()
+            with open(args.token_file, encoding="utf-8") as f:
+                token = f.read().strip()
         except OSError as e:
             raise ConfigError(
                 f"--token-file {args.token_file}: cannot read it ({e.strerror or e})"

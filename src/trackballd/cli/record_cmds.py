@@ -13,18 +13,23 @@ possible with `--speed max` or `--out FILE`.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
-from pathlib import Path
-from typing import IO, Any
 
-from ..controller import PipelineConfig
-from ..devices.formats.replay import DEFAULT_MAX_PAUSE_MS, Recording, open_recording, parse_speed
-from ..devices.readings import DeviceInfo
+from ..devices.formats import DEFAULT_MAX_PAUSE_MS
 from ..errors import ConfigError
+
+TYPE_CHECKING = False  # not typing's, as in main.py
+if TYPE_CHECKING:
+    from typing import IO, Any
+
+    from ..controller import PipelineConfig
+    from ..devices.formats.replay import Recording
+    from ..devices.readings import DeviceInfo
 
 DEFAULT_RECORD_URL = "sim://demo"
 
@@ -32,7 +37,6 @@ DEFAULT_RECORD_URL = "sim://demo"
 def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser(
         "record",
-        help="record a device to a trackballd log, a hid-recorder or a serialrec file",
         description=(
             "Read a device until Ctrl-C, SIGTERM or --duration and record it. The trackballd "
             "log (default) holds the decoded readings, the poses the pipeline made of them and "
@@ -84,7 +88,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "replay",
-        help="replay a recording through the pipeline (paced, or offline to a pose file)",
         description=(
             "Replay a trackballd log, a hid-recorder file or a serialrec file through the "
             "pipeline and write the poses as JSON lines. Without --out the poses go to stdout "
@@ -129,6 +132,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _load_config(path: str | None) -> Any:
+    from pathlib import Path
+
     from ..config import load_config
 
     return load_config(Path(path) if path else None)
@@ -267,6 +272,7 @@ class _Progress:
 
 
 def run_replay(args: argparse.Namespace) -> int:
+    from ..devices.formats.replay import open_recording, parse_speed
     from ..record.replayer import (
         JsonlPoseSink,
         MemorySink,
@@ -310,7 +316,7 @@ def run_replay(args: argparse.Namespace) -> int:
 
     progress = None
     if speed is None and not args.no_progress and sys.stderr.isatty():
-        progress = _Progress(sys.stderr, Path(args.log).name)
+        progress = _Progress(sys.stderr, os.path.basename(args.log))
     rp = Replayer(rec, config, engine=args.engine, recorded=recorded, progress=progress)
     stopped: list[int] = []
     try:

@@ -20,12 +20,6 @@ import random
 import sys
 from pathlib import Path
 
-from ..devices.base import SystemClock
-from ..devices.readings import RelativeMotion
-from ..devices.serial.decoders import PROTOCOLS
-from ..devices.serial.virtual import VirtualSerialTrackball
-from ..devices.sim.device import SimulatedDevice
-from ..devices.sim.gestures import BUILTINS, builtin, load_script
 from ..errors import DeviceError
 
 # 1200 bps 7N1: 9 bit times a byte, 3-4 bytes a packet -> ~40 packets/s at most.
@@ -33,9 +27,11 @@ _DEFAULT_RATE = {"text": 100.0, "mousesystems": 24.0}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from ..devices.serial.decoders import PROTOCOLS
+    from ..devices.sim.gestures import BUILTINS
+
     p = sub.add_parser(
         "simulate-serial",
-        help="play a gesture as a virtual serial trackball on a pty (prints the tty path)",
         description=(
             "Open a pseudo-terminal and play a simulated gesture on it in a serial mouse "
             "protocol, so the serial path can be tried without hardware. Prints the tty path "
@@ -68,6 +64,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..devices.base import SystemClock
+    from ..devices.readings import RelativeMotion
+    from ..devices.serial.virtual import VirtualSerialTrackball
+    from ..devices.sim.device import SimulatedDevice
+    from ..devices.sim.gestures import BUILTINS, builtin, load_script
+
     if not 0.0 <= args.garbage <= 1.0:
         raise DeviceError(f"--garbage {args.garbage}: a probability, 0..1")
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):

@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..controller import Pose
 from ..errors import ProtocolError, TrackballdError
-from ..stream.client import DeviceState, PoseClient
-from ..stream.jsonfmt import pose_to_json, state_to_json, status_to_json
 from .options import TOKEN_ENV, add_token_options, read_token, tcp_arg
+
+TYPE_CHECKING = False  # not typing's, as in main.py
+if TYPE_CHECKING:
+    from ..controller import Pose
+    from ..stream.client import DeviceState
 
 __all__ = ["TOKEN_ENV", "register", "run"]
 
@@ -17,7 +19,6 @@ __all__ = ["TOKEN_ENV", "register", "run"]
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "tail",
-        help="print the poses a running daemon streams",
         description=(
             "Connect to a running 'trackballd run' and print its poses, one per line, and "
             "every device status change (connected, stale, lost) as it arrives: on stderr, "
@@ -60,6 +61,9 @@ def _human(p: Pose) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..stream.client import PoseClient
+    from ..stream.jsonfmt import pose_to_json, state_to_json, status_to_json
+
     if args.count is not None and args.count < 0:
         raise TrackballdError("--count must be >= 0")
     fmt = pose_to_json if args.json else _human

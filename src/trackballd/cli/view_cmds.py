@@ -8,18 +8,17 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
-import logging
 import math
 import os
 import sys
 from pathlib import Path
-from typing import Any
 
 from ..errors import ConfigError, LogFormatError, TrackballdError
 from .options import add_token_options, read_token, tcp_arg
 
-log = logging.getLogger(__name__)
+TYPE_CHECKING = False  # not typing's, as in main.py
+if TYPE_CHECKING:
+    from typing import Any
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -51,7 +50,6 @@ def parse_fps(text: str) -> float:
 def register(sub: argparse._SubParsersAction) -> None:
     v = sub.add_parser(
         "view",
-        help="show the poses in a 3D window (or drive a local controller with the mouse)",
         description=(
             "Open a window drawing the newest pose from the daemon's stream every frame, "
             "with the arcball circle and a HUD. Keys: o/Tab next target, m arcball/trackball, "
@@ -91,7 +89,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     r = sub.add_parser(
         "render",
-        help="render a pose recording to an animated GIF or PNG frames (headless)",
         description=(
             "Render poses (JSON lines as the stream writes them, or a trackballd log with pose "
             "records) to OUT: an animated GIF when it ends in .gif, else a directory of numbered "
@@ -264,6 +261,8 @@ def replay_poses(path: str, config_path: str | None = None) -> list[Any]:
 
 
 def run_render(args: argparse.Namespace) -> int:
+    import dataclasses
+
     from ..viewer.headless import check_frames_out
     from ..viewer.playback import read_poses
     from ..viewer.render import render_poses

@@ -6,13 +6,21 @@ itself, with a DeprecationWarning naming the new path). No code of ours uses the
 from __future__ import annotations
 
 import importlib
-import importlib.abc
-import importlib.machinery
-import importlib.util
 import sys
 import warnings
 from collections.abc import Sequence
 from types import ModuleType
+from typing import TYPE_CHECKING
+
+# The import system takes any object with these methods: deriving from importlib.abc's
+# classes only for the type checker keeps that module (it imports importlib.resources,
+# ~20 ms) out of every start-up.
+if TYPE_CHECKING:
+    import importlib.machinery
+    from importlib.abc import Loader as _LoaderBase
+    from importlib.abc import MetaPathFinder as _FinderBase
+else:
+    _LoaderBase = _FinderBase = object
 
 MOVED = {
     "trackballd.devices.logfile": "trackballd.devices.formats.logfile",
@@ -27,7 +35,7 @@ MOVED = {
 }
 
 
-class _Alias(importlib.abc.Loader):
+class _Alias(_LoaderBase):
     def __init__(self, new: str) -> None:
         self.new = new
 
@@ -39,12 +47,16 @@ class _Alias(importlib.abc.Loader):
         pass  # the real module ran when it was imported under its own name
 
 
-class _Finder(importlib.abc.MetaPathFinder):
+class _Finder(_FinderBase):
     def find_spec(
         self, fullname: str, path: Sequence[str] | None, target: ModuleType | None = None
     ) -> importlib.machinery.ModuleSpec | None:
         new = MOVED.get(fullname)
-        return None if new is None else importlib.util.spec_from_loader(fullname, _Alias(new))
+        if new is None:
+            return None
+        import importlib.util  # here: only an old path needs it, not every start-up
+
+        return importlib.util.spec_from_loader(fullname, _Alias(new))
 
 
 def install() -> None:

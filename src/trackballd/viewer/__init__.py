@@ -8,40 +8,61 @@ and needs no GL library until something is drawn:
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from .. import _lazy
 
-_EXPORTS = {
-    "demo_gif": "demo",
-    "FrameState": "renderer",
-    "Renderer": "renderer",
-    "HeadlessRenderer": "headless",
-    "create_egl_context": "headless",
-    "write_frames": "headless",
-    "render_poses": "render",
-    "read_poses": "playback",
-    "sample_poses": "playback",
-    "Scene": "scene",
-    "MeshData": "scene",
-    "default_scene": "scene",
-    "load_mesh": "scene",
-    "model_scene": "scene",
-    "ViewerWindow": "window",
-    "has_display": "window",
-    "LocalSource": "local",
-    "MouseReadings": "local",
-    "StreamSource": "sources",
-    "Snapshot": "sources",
-    "HudInfo": "hud",
-    "arcball_sphere": "viewmath",
-    "model_view": "viewmath",
-}
+TYPE_CHECKING = False  # not typing's: see trackballd._lazy
+if TYPE_CHECKING:
+    from .demo import demo_gif
+    from .headless import HeadlessRenderer, create_egl_context, write_frames
+    from .hud import HudInfo
+    from .local import LocalSource, MouseReadings
+    from .playback import read_poses, sample_poses
+    from .render import render_poses
+    from .renderer import FrameState, Renderer
+    from .scene import MeshData, Scene, default_scene, load_mesh, model_scene
+    from .sources import Snapshot, StreamSource
+    from .viewmath import arcball_sphere, model_view
+    from .window import ViewerWindow, has_display
 
-__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = _lazy.exports(
+    __name__,
+    {
+        "demo": "demo_gif",
+        "renderer": "FrameState Renderer",
+        "headless": "HeadlessRenderer create_egl_context write_frames",
+        "render": "render_poses",
+        "playback": "read_poses sample_poses",
+        "scene": "Scene MeshData default_scene load_mesh model_scene",
+        "window": "ViewerWindow has_display",
+        "local": "LocalSource MouseReadings",
+        "sources": "StreamSource Snapshot",
+        "hud": "HudInfo",
+        "viewmath": "arcball_sphere model_view",
+    },
+)
 
-
-def __getattr__(name: str) -> Any:
-    mod = _EXPORTS.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'trackballd.viewer' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{mod}"), name)
+__all__ = [
+    "FrameState",
+    "HeadlessRenderer",
+    "HudInfo",
+    "LocalSource",
+    "MeshData",
+    "MouseReadings",
+    "Renderer",
+    "Scene",
+    "Snapshot",
+    "StreamSource",
+    "ViewerWindow",
+    "arcball_sphere",
+    "create_egl_context",
+    "default_scene",
+    "demo_gif",
+    "has_display",
+    "load_mesh",
+    "model_scene",
+    "model_view",
+    "read_poses",
+    "render_poses",
+    "sample_poses",
+    "write_frames",
+]

@@ -7,3 +7,7 @@
   into readings through the evdev decoder.
 - `replay`: sniffs a file's format and serves it as a device.
 """
+
+# Here, not in replay.py, so `trackballd replay --help` reads it without importing the
+# parsers (and numpy with them); replay.py and its `max_pause_ms` URL option use it.
+DEFAULT_MAX_PAUSE_MS = 1000.0

@@ -47,6 +47,7 @@ from ...errors import DescriptorError, DeviceError, LogFormatError, ReportError,
 from ..base import Clock, SystemClock
 from ..readings import DeviceInfo, DeviceStatus, Reading, Status
 from ..urls import DeviceURL, url_flag
+from . import DEFAULT_MAX_PAUSE_MS
 from .hidrecorder import HidRecording, HidRecordingDevice, parse_hid_recording
 from .logfile import (
     Block,
@@ -64,7 +65,6 @@ log = logging.getLogger(__name__)
 
 FORMATS = ("log", "hid", "serial", "evemu", "libinput")
 URL_OPTIONS = ("speed", "loop", "max_pause_ms", "device", "skip_bad")
-DEFAULT_MAX_PAUSE_MS = 1000.0
 _MAX_BATCH = 4096  # readings one read() hands out at speed=max
 _HID_TAGS = frozenset("DRNPIE")
 
