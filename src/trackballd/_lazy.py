@@ -9,7 +9,7 @@ package (`trackballd.stream.paths`) does not run the rest of it (the asyncio ser
 
 `TYPE_CHECKING = False` rather than `typing.TYPE_CHECKING`: type checkers take any
 constant of that name as true, and importing typing (~4 ms) is what a light module of
-the package should not cost. tests/test_startup.py checks that the table, the
+the package should not cost. tests/test_lazy_exports.py checks that the table, the
 `TYPE_CHECKING` imports and `__all__` name the same things, and that each name resolves.
 """
 
