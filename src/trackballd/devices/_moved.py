@@ -10,11 +10,11 @@ import sys
 import warnings
 from collections.abc import Sequence
 from types import ModuleType
-from typing import TYPE_CHECKING
 
 # The import system takes any object with these methods: deriving from importlib.abc's
-# classes only for the type checker keeps that module (it imports importlib.resources,
-# ~20 ms) out of every start-up.
+# classes only for the type checker keeps that module (it imports importlib.resources)
+# out of every start-up, as `TYPE_CHECKING = False` keeps typing out (trackballd._lazy).
+TYPE_CHECKING = False
 if TYPE_CHECKING:
     import importlib.machinery
     from importlib.abc import Loader as _LoaderBase
