@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -12,8 +11,6 @@ from .options import host_port
 
 if TYPE_CHECKING:
     from ..config import Config
-
-log = logging.getLogger("trackballd")
 
 EPILOG = """\
 device URLs (repeat --device for several; default: the simulated device sim://demo):
@@ -132,6 +129,7 @@ def load(args: argparse.Namespace) -> Config:
 
 def run(args: argparse.Namespace) -> int:
     import asyncio
+    import logging
 
     from ..daemon import Daemon
 
@@ -140,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.verbose and not args.quiet:
         logging.getLogger().setLevel(level)
     for src in config.sources:
-        log.info("configuration: %s", src)
+        logging.getLogger("trackballd").info("configuration: %s", src)
     daemon = Daemon(
         config, reload=lambda: load(args), follow_log_level=not args.verbose and not args.quiet
     )
