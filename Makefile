@@ -24,10 +24,14 @@ $(STAMP): pyproject.toml | $(VENV)/bin/python
 system:
 	@bash scripts/bootstrap-system.sh
 
+# Bytecode first: an environment with PYTHONDONTWRITEBYTECODE=1 (this project's CI VM)
+# would otherwise compile every imported module again in each of the tests' subprocesses.
 run: system $(STAMP)
+	@$(PY) -m compileall -q src >/dev/null
 	$(VENV)/bin/trackballd demo
 
 test: system $(STAMP)
+	@$(PY) -m compileall -q src tests >/dev/null
 	$(PY) -m pytest -q -p no:cacheprovider
 
 # The kernel tier: the distribution's kernel in QEMU (TCG), uhid virtual devices, the
