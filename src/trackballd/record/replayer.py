@@ -44,8 +44,10 @@ import queue
 import threading
 import time
 import zipfile
+from bisect import bisect_left
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
+from itertools import accumulate
 from typing import IO, Any, Protocol, TypeVar
 
 import numpy as np
@@ -59,6 +61,7 @@ from ..devices.formats.logfile import (
     PoseBlock,
     PoseRecord,
     RelBlock,
+    RelRun,
     decode_rel_columns,
 )
 from ..devices.formats.replay import Pacer, Recording
@@ -552,20 +555,24 @@ class Replayer:
         self, should_stop: Callable[[], bool] = lambda: False
     ) -> Iterator[tuple[str, Any, Any]]:
         """The recording, parsed, in order: (_ROWS, device, columns) for a run of relative
-        readings (at most `max_run`; (7, N) int64, `REL_COLUMNS`), (_ITEM, line, record)
-        for anything else. Pure parsing: it touches neither the pipeline nor the stats, so
-        it may run in another thread than the one that feeds."""
+        readings (cut after the block that brings it to `max_run` readings or more; (7, N)
+        int64, `REL_COLUMNS`), (_ITEM, line, record) for anything else. Pure parsing: it
+        touches neither the pipeline nor the stats, so it may run in another thread than
+        the one that feeds. `should_stop` is asked after every `RelRun` (at most a read
+        chunk of blocks) and every 256 other records."""
         parts: list[NDArray[np.int64]] = []
         loose: list[tuple[int, int, int, int, int, int, int]] = []
         raws: list[bytes] = []
+        lens: list[int] = []
         run_dev = ""
         run_n = 0
 
         def settle() -> None:
             """Pending block bytes or loose readings -> rows, in order."""
             if raws:
-                parts.append(decode_rel_columns(raws))
+                parts.append(decode_rel_columns(raws, lens))
                 raws.clear()
+                lens.clear()
             if loose:
                 parts.append(np.array(loose, dtype=np.int64).reshape(-1, 7).T.copy())
                 loose.clear()
@@ -581,36 +588,66 @@ class Replayer:
             return out
 
         max_run = self.max_run
-        for k, (line, item) in enumerate(self.recording.items(), 1):
-            if k & 255 == 0 and should_stop():
-                break  # what was read so far still goes through the pipeline
+        for k, (line, item) in enumerate(self.recording.items(runs=True), 1):
             tp = type(item)
-            if tp is RelBlock:
-                blk: RelBlock = item  # type: ignore[assignment]
-                if blk.device_id != run_dev:
+            if tp is RelRun:
+                rr: RelRun = item  # type: ignore[assignment]
+                if rr.device_id != run_dev:
                     if (r := rows()) is not None:
                         yield _ROWS, run_dev, r
-                    run_dev = blk.device_id
+                    run_dev = rr.device_id
                 if loose:
                     settle()
-                raws.append(blk.raw)
-                run_n += len(blk)
-            elif tp is RelativeMotion:
-                m: RelativeMotion = item  # type: ignore[assignment]
+                if run_n + rr.n < max_run:
+                    raws += rr.raws
+                    lens += rr.lengths
+                    run_n += rr.n
+                else:
+                    # cut where the block-by-block rule cuts: after the block that brings
+                    # the run to max_run or more
+                    acc = list(accumulate(rr.lengths))
+                    i0 = base = 0
+                    while i0 < len(acc):
+                        i = bisect_left(acc, base + max_run - run_n, i0)
+                        if i == len(acc):
+                            raws += rr.raws[i0:]
+                            lens += rr.lengths[i0:]
+                            run_n += acc[-1] - base
+                            break
+                        raws += rr.raws[i0 : i + 1]
+                        lens += rr.lengths[i0 : i + 1]
+                        run_n += acc[i] - base
+                        if (r := rows()) is not None:
+                            yield _ROWS, run_dev, r
+                        i0, base = i + 1, acc[i]
+                if should_stop():
+                    break  # what was read so far still goes through the pipeline
+                continue
+            if k & 255 == 0 and should_stop():
+                break
+            if tp is RelativeMotion or tp is RelBlock:
+                m: Any = item
                 if m.device_id != run_dev:
                     if (r := rows()) is not None:
                         yield _ROWS, run_dev, r
                     run_dev = m.device_id
-                if raws:
-                    settle()
-                loose.append((m.t_ns, m.seq, m.dx, m.dy, m.wheel, m.hwheel, m.buttons))
-                run_n += 1
+                if tp is RelBlock:
+                    if loose:
+                        settle()
+                    raws.append(m.raw)
+                    lens.append(len(m))
+                    run_n += len(m)
+                else:
+                    if raws:
+                        settle()
+                    loose.append((m.t_ns, m.seq, m.dx, m.dy, m.wheel, m.hwheel, m.buttons))
+                    run_n += 1
+                if run_n >= max_run and (r := rows()) is not None:
+                    yield _ROWS, run_dev, r
             else:
                 if tp is not PoseBlock and tp is not PoseRecord and (r := rows()) is not None:
                     yield _ROWS, run_dev, r
                 yield _ITEM, line, item
-            if run_n >= max_run and (r := rows()) is not None:
-                yield _ROWS, run_dev, r
         if (r := rows()) is not None:
             yield _ROWS, run_dev, r
 

@@ -163,23 +163,35 @@ def decode_rel_blocks(raws: list[bytes]) -> NDArray[np.int64]:
     return d
 
 
-def decode_rel_columns(raws: list[bytes]) -> NDArray[np.int64]:
+_JOIN = 32  # blocks joined at a time by decode_rel_columns (~90 KB at 50 readings a block)
+
+
+def decode_rel_columns(raws: list[bytes], lengths: list[int] | None = None) -> NDArray[np.int64]:
     """`decode_rel_blocks`, transposed: (7, N), each column contiguous (what the batch path
-    takes without a copy), in one pass over the data."""
-    lengths = [len(r) // 56 for r in raws]
-    d = np.frombuffer(raws[0] if len(raws) == 1 else b"".join(raws), dtype="<i8")
-    cols = np.empty((7, len(d) // 7), np.int64)
-    cols[...] = d.reshape(-1, 7).T
-    if len(raws) == 1:
-        np.cumsum(cols[:2], axis=1, out=cols[:2])
-        return cols
-    starts = np.zeros(len(raws), np.int64)
-    np.cumsum(lengths[:-1], out=starts[1:])
-    first = cols[:2, starts]  # each block's first row is absolute
+    takes without a copy). `lengths`: each block's readings, if known (else from `raws`).
+
+    The blocks are joined and transposed into the columns `_JOIN` at a time: a small join
+    stays in the cache and in malloc's heap, where joining a whole run (megabytes) took
+    fresh pages from the kernel each time (page faults cost more than the copy). Then the
+    delta decode in place: each block's first row (absolute) becomes its difference from
+    the previous block's last row, so one cumulative sum over the whole run decodes every
+    block (int64 wraps modulo 2^64 both ways, so this is exact for any values)."""
+    if lengths is None:
+        lengths = [len(r) // 56 for r in raws]
+    cols = np.empty((7, sum(lengths)), np.int64)
+    pos = 0
+    for i in range(0, len(raws), _JOIN):
+        part = raws[i] if len(raws) == 1 else b"".join(raws[i : i + _JOIN])
+        d = np.frombuffer(part, dtype="<i8").reshape(-1, 7)
+        cols[:, pos : pos + len(d)] = d.T
+        pos += len(d)
+    if len(raws) > 1:
+        starts = np.zeros(len(raws), np.int64)
+        np.cumsum(lengths[:-1], out=starts[1:])
+        # each block's last absolute t_ns and seq: the sum of its rows
+        ends = np.add.reduceat(cols[:2], starts, axis=1)
+        cols[:2, starts[1:]] -= ends[:, :-1]
     np.cumsum(cols[:2], axis=1, out=cols[:2])
-    # subtract what the running sum had before each block
-    corr = cols[:2, starts] - first
-    cols[:2] -= np.repeat(corr, lengths, axis=1)
     return cols
 
 
@@ -684,6 +696,25 @@ _BLOCK_LINE_BYTES = re.compile(
     rb'\{"k":"(rels|poses)","d":"([^"\\]*)","n":(\d+),"z":"([A-Za-z0-9+/=]*)"\}'
 )
 _READ_CHUNK = 1 << 20
+_REL_HEAD = b'{"k":"rels","d":"'
+# A block whose base64 is at most this long is inflated in one `zlib.decompress` call (the
+# cheapest), without a limit: deflate expands at most ~1032:1, so it makes at most ~12 MB
+# even when it lies about n. Longer ones go through a decompressobj with the size+1 limit.
+_ONE_SHOT_B64 = 1 << 14
+
+
+@dataclass(frozen=True, slots=True)
+class RelRun:
+    """Consecutive `rels` blocks of one device, as `iter_log_file(runs=True)` hands them out
+    (no object per block): each block's decompressed bytes and its number of readings."""
+
+    device_id: str
+    raws: list[bytes]
+    lengths: list[int]
+    n: int
+
+    def __len__(self) -> int:
+        return self.n
 
 
 def iter_log_file(
@@ -693,12 +724,19 @@ def iter_log_file(
     skip_bad: bool = False,
     stats: LogReadStats | None = None,
     done: list[int] | None = None,
-) -> tuple[dict[str, Any], Iterator[tuple[int, Record | Block]]]:
+    runs: bool = False,
+) -> tuple[dict[str, Any], Iterator[tuple[int, Record | Block | RelRun]]]:
     """`iter_log_lines` for a log opened in binary mode: the same records, blocks, line
-    numbers and errors, read a megabyte at a time. A block line as `encode_*_block` writes
-    it is parsed from the bytes (one regex match, one base64 and one zlib call); any other
-    line, or a block that is not right, goes through `decode_line` (UTF-8, bad bytes
-    replaced, as the text reader does). `done[0]`: bytes read so far (for progress)."""
+    numbers and errors, read a megabyte at a time. A `rels` block line as `encode_rel_block`
+    writes it is cut apart with `bytes.find` (a regex walking the base64 costs more than
+    inflating it), its base64 decoded strictly and inflated in one call; any other block
+    line goes through a regex, and any other line, or a block that is not right in any
+    way, through `decode_line` (UTF-8, bad bytes replaced, as the text reader does), which
+    says what is wrong. `done[0]`: bytes read so far (for progress).
+
+    `runs`: consecutive `rels` blocks of one device come as one `RelRun` (with the line of
+    its first block) instead of one `RelBlock` each, at most a read chunk's worth; the
+    offline replay's fast path."""
     st = stats if stats is not None else LogReadStats()
     tail = b""
     pending: list[bytes] = []
@@ -724,17 +762,80 @@ def iter_log_file(
     header = parse_header(pending[0].decode("utf-8", "replace"), path)
     del pending[0]
 
-    def records() -> Iterator[tuple[int, Record | Block]]:
+    def records() -> Iterator[tuple[int, Record | Block | RelRun]]:
         match = _BLOCK_LINE_BYTES.fullmatch
         a2b = binascii.a2b_base64
+        inflate = zlib.decompress
         decompressobj = zlib.decompressobj
         sizes = {b"rels": 56, b"poses": POSE_DTYPE.itemsize}
         devs: dict[bytes, str] = {}
+        # b'{"k":"rels","d":"DEV","n":' of the last rels line, and DEV: the next line of the
+        # same device is then known by one startswith
+        head, head_dev, head_len = b"\n", "", 0  # (no line starts with a newline)
+        run_raws: list[bytes] = []
+        run_lens: list[int] = []
+        run_dev = ""
+        run_line = 0
+        run_n = 0
         n = 1
+
+        def run() -> tuple[int, RelRun]:
+            nonlocal run_raws, run_lens, run_n
+            out = RelRun(run_dev, run_raws, run_lens, run_n)
+            st.records += run_n
+            run_raws, run_lens, run_n = [], [], 0
+            return run_line, out
+
         while True:
             for raw in pending:
                 n += 1
+                dev = None
+                if raw.startswith(head):
+                    dev, p = head_dev, head_len
+                elif raw.startswith(_REL_HEAD):
+                    i = raw.find(b'","n":', 17)
+                    dv = raw[17:i]
+                    if i > 0 and b'"' not in dv and b"\\" not in dv:
+                        dev = devs.get(dv)
+                        if dev is None:
+                            dev = devs[dv] = dv.decode("utf-8", "replace")
+                        p = i + 6
+                        head, head_dev, head_len = raw[:p], dev, p
+                if dev is not None:
+                    # what `_BLOCK_LINE` and `_unpack` accept, or the slow path says why not
+                    j = raw.find(b',"z":"', p)
+                    cnt = raw[p:j]
+                    z = raw[j + 6 : -2]
+                    data = None
+                    if (
+                        j > 0
+                        and cnt.isdigit()  # ASCII digits only, as \d+ on bytes
+                        and raw.endswith(b'"}')
+                        and 1 <= (k := int(cnt)) <= MAX_BLOCK
+                        and len(z) <= _ONE_SHOT_B64
+                    ):
+                        size = 56 * k
+                        try:
+                            # one call: the whole stream (a truncated one raises), and what
+                            # follows its end ignored, as a decompressobj's eof allows
+                            data = inflate(a2b(z, strict_mode=True), 15, size)
+                        except (ValueError, zlib.error):  # binascii.Error is a ValueError
+                            data = None
+                    if data is not None and len(data) == size:
+                        if not runs:
+                            st.records += k
+                            yield n, RelBlock(dev, data)
+                            continue
+                        if dev != run_dev or not run_n:
+                            if run_n:
+                                yield run()
+                            run_dev, run_line = dev, n
+                        run_raws.append(data)
+                        run_lens.append(k)
+                        run_n += k
+                        continue
                 m = match(raw)
+                rec: Record | Block | None = None
                 if m is not None:
                     kind, dv, cnt, z = m.groups()
                     k = int(cnt)
@@ -752,17 +853,38 @@ def iter_log_file(
                         dev = devs.get(dv)
                         if dev is None:
                             dev = devs[dv] = dv.decode("utf-8", "replace")
-                        st.records += k
-                        yield n, RelBlock(dev, data) if kind == b"rels" else PoseBlock(dev, data)
+                        assert data is not None
+                        rec = RelBlock(dev, data) if kind == b"rels" else PoseBlock(dev, data)
+                if rec is None:
+                    line = raw.decode("utf-8", "replace")
+                    if not line.strip():
                         continue
-                line = raw.decode("utf-8", "replace")
-                if not line.strip():
+                    try:
+                        rec = _decode_or_skip(
+                            line if unterminated else line + "\n", n, path, skip_bad, st
+                        )
+                    except LogFormatError:
+                        if run_n:
+                            yield run()  # all before the bad line, as the text reader
+                        raise
+                    if rec is None:
+                        continue
+                if runs and type(rec) is RelBlock:
+                    if rec.device_id != run_dev or not run_n:
+                        if run_n:
+                            yield run()
+                        run_dev, run_line = rec.device_id, n
+                    run_raws.append(rec.raw)
+                    run_lens.append(len(rec))
+                    run_n += len(rec)
                     continue
-                rec = _decode_or_skip(line if unterminated else line + "\n", n, path, skip_bad, st)
-                if rec is not None:
-                    st.records += len(rec) if isinstance(rec, RelBlock | PoseBlock) else 1
-                    yield n, rec
+                if run_n:
+                    yield run()
+                st.records += len(rec) if isinstance(rec, RelBlock | PoseBlock) else 1
+                yield n, rec
             pending.clear()
+            if run_n:
+                yield run()  # a run ends with its read chunk: progress and Ctrl-C move on
             if not more():
                 return
 

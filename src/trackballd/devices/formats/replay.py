@@ -54,6 +54,7 @@ from .logfile import (
     LogReadStats,
     PoseRecord,
     Record,
+    RelRun,
     is_trackballd_log,
     iter_log,
     iter_log_file,
@@ -137,7 +138,7 @@ class Recording:
     devices: list[DeviceInfo]
     stats: ReadStats
     _records: Callable[[], Iterator[tuple[int, Record]]]
-    _items: Callable[[], Iterator[tuple[int, Record | Block]]] | None = None
+    _items: Callable[[bool], Iterator[tuple[int, Record | Block | RelRun]]] | None = None
     _fraction: Callable[[], float] = lambda: 0.0
 
     def fraction(self) -> float:
@@ -148,10 +149,11 @@ class Recording:
         """(line, record) in file order, with the recorded timestamps and device ids."""
         return self._records()
 
-    def items(self) -> Iterator[tuple[int, Record | Block]]:
-        """As `records`, but a log's blocks stay packed (for the fast offline path)."""
+    def items(self, *, runs: bool = False) -> Iterator[tuple[int, Record | Block | RelRun]]:
+        """As `records`, but a log's blocks stay packed (for the fast offline path); with
+        `runs`, consecutive `rels` blocks of one device come as one `RelRun`."""
         if self._items is not None:
-            return self._items()
+            return self._items(runs)
         return iter(self._records())
 
 
@@ -238,7 +240,7 @@ def _open_log(path: str, skip_bad: bool) -> Recording:
         finally:
             stats.records, stats.skipped = ls.records, ls.skipped
 
-    def items() -> Iterator[tuple[int, Record | Block]]:
+    def items(runs: bool = False) -> Iterator[tuple[int, Record | Block | RelRun]]:
         ls = LogReadStats()
         try:
             f = open(path, "rb")  # noqa: SIM115
@@ -246,7 +248,7 @@ def _open_log(path: str, skip_bad: bool) -> Recording:
             raise LogFormatError(f"cannot read: {e.strerror}", path) from None
         done[0] = 0
         with f:
-            _, recs = iter_log_file(f, path, skip_bad=skip_bad, stats=ls, done=done)
+            _, recs = iter_log_file(f, path, skip_bad=skip_bad, stats=ls, done=done, runs=runs)
             try:
                 yield from recs
             finally:
