@@ -769,9 +769,10 @@ def iter_log_file(
         decompressobj = zlib.decompressobj
         sizes = {b"rels": 56, b"poses": POSE_DTYPE.itemsize}
         devs: dict[bytes, str] = {}
-        # b'{"k":"rels","d":"DEV","n":' of the last rels line, and DEV: the next line of the
-        # same device is then known by one startswith
-        head, head_dev, head_len = b"\n", "", 0  # (no line starts with a newline)
+        # b'{"k":"rels","d":"DEV","n":N,"z":"' of the last good rels line, its device, the
+        # bytes its N readings take and the longest line taken in one call: the next line
+        # of that device and size is known by one startswith
+        head, head_dev, size, hl, hmax = b"\n", "", 0, 0, 0  # (no line starts with \n)
         run_raws: list[bytes] = []
         run_lens: list[int] = []
         run_dev = ""
@@ -789,47 +790,46 @@ def iter_log_file(
         while True:
             for raw in pending:
                 n += 1
-                dev = None
-                if raw.startswith(head):
-                    dev, p = head_dev, head_len
-                elif raw.startswith(_REL_HEAD):
+                if not raw.startswith(head) and raw.startswith(_REL_HEAD):
                     i = raw.find(b'","n":', 17)
+                    j = raw.find(b',"z":"', i + 6)
                     dv = raw[17:i]
-                    if i > 0 and b'"' not in dv and b"\\" not in dv:
-                        dev = devs.get(dv)
-                        if dev is None:
-                            dev = devs[dv] = dv.decode("utf-8", "replace")
-                        p = i + 6
-                        head, head_dev, head_len = raw[:p], dev, p
-                if dev is not None:
-                    # what `_BLOCK_LINE` and `_unpack` accept, or the slow path says why not
-                    j = raw.find(b',"z":"', p)
-                    cnt = raw[p:j]
-                    z = raw[j + 6 : -2]
-                    data = None
+                    cnt = raw[i + 6 : j]
                     if (
-                        j > 0
+                        i > 0
+                        and j > 0
+                        and b'"' not in dv
+                        and b"\\" not in dv
                         and cnt.isdigit()  # ASCII digits only, as \d+ on bytes
-                        and raw.endswith(b'"}')
-                        and 1 <= (k := int(cnt)) <= MAX_BLOCK
-                        and len(z) <= _ONE_SHOT_B64
+                        and 1 <= int(cnt) <= MAX_BLOCK
                     ):
-                        size = 56 * k
-                        try:
-                            # one call: the whole stream (a truncated one raises), and what
-                            # follows its end ignored, as a decompressobj's eof allows
-                            data = inflate(a2b(z, strict_mode=True), 15, size)
-                        except (ValueError, zlib.error):  # binascii.Error is a ValueError
-                            data = None
-                    if data is not None and len(data) == size:
+                        d = devs.get(dv)
+                        if d is None:
+                            d = devs[dv] = dv.decode("utf-8", "replace")
+                        head_dev = d
+                        head, hl, size = raw[: j + 6], j + 6, 56 * int(cnt)
+                        hmax = hl + _ONE_SHOT_B64 + 2
+                if raw.startswith(head) and raw.endswith(b'"}') and len(raw) <= hmax:
+                    # what `_BLOCK_LINE` and `_unpack` accept, or the slow path says why not:
+                    # strict base64 (only its alphabet), then the whole stream inflated in
+                    # one call (a truncated one raises; what follows its end is ignored, as
+                    # a decompressobj's eof allows) to exactly N readings
+                    try:
+                        data = inflate(a2b(raw[hl:-2], strict_mode=True), 15, size)
+                    except (ValueError, zlib.error):  # binascii.Error is a ValueError
+                        data = b""
+                    if len(data) == size:
+                        k = size // 56
                         if not runs:
                             st.records += k
-                            yield n, RelBlock(dev, data)
+                            yield n, RelBlock(head_dev, data)
                             continue
-                        if dev != run_dev or not run_n:
+                        if run_dev is not head_dev:
                             if run_n:
                                 yield run()
-                            run_dev, run_line = dev, n
+                            run_dev, run_line = head_dev, n
+                        elif not run_n:
+                            run_line = n
                         run_raws.append(data)
                         run_lens.append(k)
                         run_n += k
@@ -839,14 +839,14 @@ def iter_log_file(
                 if m is not None:
                     kind, dv, cnt, z = m.groups()
                     k = int(cnt)
-                    size = k * sizes[kind]
+                    bsize = k * sizes[kind]
                     ok = False
                     if 1 <= k <= MAX_BLOCK:
                         # as _unpack (which names what is wrong when this fails)
                         dec = decompressobj()
                         try:
-                            data = dec.decompress(a2b(z), size + 1)
-                            ok = len(data) == size and dec.eof
+                            data = dec.decompress(a2b(z), bsize + 1)
+                            ok = len(data) == bsize and dec.eof
                         except (binascii.Error, zlib.error, ValueError):
                             pass
                     if ok:
