@@ -9,7 +9,8 @@ an object target, a 120 px sphere, so drags go round and round and
 re-anchor at the rim every few dozen readings.
 
 Rows:
-- parse: the log file -> arrays of readings (no pipeline);
+- parse: the log file -> (7, N) arrays of readings, as the replay parses it
+  (`Replayer._segments`: the binary reader's runs of blocks, decoded; no pipeline);
 - pipeline only: `feed_batch` on the parsed arrays, and `feed` on
   `RelativeMotion` objects (what the daemon runs live);
 - end to end: `Replayer.run_offline` (parse + pipeline, poses kept in memory),
@@ -217,7 +218,8 @@ def _cli_replay(log: Path, out: Path, *extra: str) -> tuple[float, float, str]:
 
 
 def _stages(log: Path, cfg: PipelineConfig, tmp: Path) -> tuple[list[list[str]], int, int]:
-    """The hour's stages one by one: CPU seconds of this thread, best of 2 (JSON: 1)."""
+    """The hour's stages one by one: CPU seconds of this thread, best of 2 (the parse:
+    best of 5, and its median; JSON: 1)."""
     from trackballd.record.replayer import _floats_json, _rows_json
 
     def cpu(fn, repeat: int = 2) -> tuple[float, object]:
@@ -229,13 +231,28 @@ def _stages(log: Path, cfg: PipelineConfig, tmp: Path) -> tuple[list[list[str]],
         return best, out
 
     def lines() -> int:
-        return sum(1 for _ in open_recording(log).items())
+        return sum(1 for _ in open_recording(log).items(runs=True))
 
     def segments() -> list:
         return list(Replayer(open_recording(log), cfg)._segments())
 
-    t_items, _ = cpu(lines)
-    t_segs, segs = cpu(segments)
+    def parse() -> int:
+        # each run's columns dropped as the pipeline drops them (keeping 200 MB of them
+        # would time the kernel handing out fresh pages)
+        segs = Replayer(open_recording(log), cfg)._segments()
+        return sum(r.shape[1] for kind, _, r in segs if kind == "rows")
+
+    def parse_cpu(fn) -> tuple[float, float, object]:
+        ts, out = [], None
+        for _ in range(5):
+            t, out = cpu(fn, 1)
+            ts.append(t)
+        return min(ts), statistics.median(ts), out
+
+    t_items, m_items, _ = parse_cpu(lines)
+    t_segs, m_segs, n = parse_cpu(parse)
+    assert n == HOUR
+    segs = segments()
     runs = [(d, r) for kind, d, r in segs if kind == "rows"]  # type: ignore[union-attr]
 
     def feed() -> list:
@@ -266,8 +283,14 @@ def _stages(log: Path, cfg: PipelineConfig, tmp: Path) -> tuple[list[list[str]],
     t_json, text = cpu(lambda: _jsonl_text(pbs), 1)
     t_write, _ = cpu(lambda: (tmp / "w.jsonl").write_text(text), 1)  # type: ignore[arg-type]
     rows = [
-        ["read the log, decode block lines (`Recording.items`)", f"{t_items:.2f} s"],
-        ["+ block bytes -> (7, N) reading columns (`_segments`)", f"{t_segs:.2f} s"],
+        [
+            "read the log: block lines -> runs of block bytes (`Recording.items(runs=True)`)",
+            f"{t_items:.2f} s (median {m_items:.2f})",
+        ],
+        [
+            "the whole parse: + the bytes -> (7, N) reading columns (`Replayer._segments`)",
+            f"{t_segs:.2f} s (median {m_segs:.2f}), {HOUR / t_segs / 1e6:.1f} M readings/s",
+        ],
         ["pipeline: feed_batch on those columns", f"{t_feed:.2f} s"],
         ["keep the poses (MemorySink, no copy)", f"{t_mem:.2f} s"],
         ["write them as .npz (`NpzPoseSink.close`, streamed)", f"{t_npz:.2f} s"],
@@ -382,11 +405,8 @@ def run() -> str:
     size_mb = os.path.getsize(log) / 1e6
 
     def parse() -> int:
-        rec = open_recording(log)
-        k = 0
-        for _, it in rec.items():
-            k += len(it)  # type: ignore[arg-type]
-        return k
+        segs = Replayer(open_recording(log), cfg)._segments()
+        return sum(r.shape[1] for kind, _, r in segs if kind == "rows")
 
     t_parse, k = _best(parse)
     assert k == n

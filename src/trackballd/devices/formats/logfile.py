@@ -769,10 +769,10 @@ def iter_log_file(
         decompressobj = zlib.decompressobj
         sizes = {b"rels": 56, b"poses": POSE_DTYPE.itemsize}
         devs: dict[bytes, str] = {}
-        # b'{"k":"rels","d":"DEV","n":N,"z":"' of the last good rels line, its device, the
-        # bytes its N readings take and the longest line taken in one call: the next line
-        # of that device and size is known by one startswith
-        head, head_dev, size, hl, hmax = b"\n", "", 0, 0, 0  # (no line starts with \n)
+        # b'{"k":"rels","d":"DEV","n":N,"z":"' of the last good rels line (its length hl),
+        # its device, N, the bytes N readings take and the longest line inflated in one
+        # call: the next line of that device and N is known by one startswith
+        head, head_dev, hk, size, hl, hmax = b"\n", "", 0, 0, 0, 0  # (no line starts with \n)
         run_raws: list[bytes] = []
         run_lens: list[int] = []
         run_dev = ""
@@ -790,7 +790,8 @@ def iter_log_file(
         while True:
             for raw in pending:
                 n += 1
-                if not raw.startswith(head) and raw.startswith(_REL_HEAD):
+                fast = raw.startswith(head)
+                if not fast and raw.startswith(_REL_HEAD):
                     i = raw.find(b'","n":', 17)
                     j = raw.find(b',"z":"', i + 6)
                     dv = raw[17:i]
@@ -807,9 +808,9 @@ def iter_log_file(
                         if d is None:
                             d = devs[dv] = dv.decode("utf-8", "replace")
                         head_dev = d
-                        head, hl, size = raw[: j + 6], j + 6, 56 * int(cnt)
-                        hmax = hl + _ONE_SHOT_B64 + 2
-                if raw.startswith(head) and raw.endswith(b'"}') and len(raw) <= hmax:
+                        head, hl, hk = raw[: j + 6], j + 6, int(cnt)
+                        size, hmax, fast = 56 * hk, hl + _ONE_SHOT_B64 + 2, True
+                if fast and raw.endswith(b'"}') and len(raw) <= hmax:
                     # what `_BLOCK_LINE` and `_unpack` accept, or the slow path says why not:
                     # strict base64 (only its alphabet), then the whole stream inflated in
                     # one call (a truncated one raises; what follows its end is ignored, as
@@ -819,9 +820,8 @@ def iter_log_file(
                     except (ValueError, zlib.error):  # binascii.Error is a ValueError
                         data = b""
                     if len(data) == size:
-                        k = size // 56
                         if not runs:
-                            st.records += k
+                            st.records += hk
                             yield n, RelBlock(head_dev, data)
                             continue
                         if run_dev is not head_dev:
@@ -831,8 +831,8 @@ def iter_log_file(
                         elif not run_n:
                             run_line = n
                         run_raws.append(data)
-                        run_lens.append(k)
-                        run_n += k
+                        run_lens.append(hk)
+                        run_n += hk
                         continue
                 m = match(raw)
                 rec: Record | Block | None = None
