@@ -695,7 +695,10 @@ def iter_log_lines(
 _BLOCK_LINE_BYTES = re.compile(
     rb'\{"k":"(rels|poses)","d":"([^"\\]*)","n":(\d+),"z":"([A-Za-z0-9+/=]*)"\}'
 )
-_READ_CHUNK = 1 << 20
+# 256 KB of lines at a time: their blocks (~4.5 MB inflated, handed out as one RelRun) come
+# and go without malloc returning memory to the kernel and faulting it back in, which it
+# did every run or two with 1 MB (~18 MB inflated): 25 k page faults an hour, ~15 % of it
+_READ_CHUNK = 1 << 18
 _REL_HEAD = b'{"k":"rels","d":"'
 # A block whose base64 is at most this long is inflated in one `zlib.decompress` call (the
 # cheapest), without a limit: deflate expands at most ~1032:1, so it makes at most ~12 MB
@@ -727,7 +730,7 @@ def iter_log_file(
     runs: bool = False,
 ) -> tuple[dict[str, Any], Iterator[tuple[int, Record | Block | RelRun]]]:
     """`iter_log_lines` for a log opened in binary mode: the same records, blocks, line
-    numbers and errors, read a megabyte at a time. A `rels` block line as `encode_rel_block`
+    numbers and errors, read 256 KB at a time. A `rels` block line as `encode_rel_block`
     writes it is cut apart with `bytes.find` (a regex walking the base64 costs more than
     inflating it), its base64 decoded strictly and inflated in one call; any other block
     line goes through a regex, and any other line, or a block that is not right in any
