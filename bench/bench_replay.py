@@ -371,7 +371,7 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
         "",
         f"{HOUR / 1e6:.1f} M readings, {n_poses / 1e6:.2f} M poses, log {mb:.1f} MB, "
         f"{n_runs} runs through feed_batch. Stages: CPU time of one thread, best of 2 "
-        "(JSON: 1).",
+        "(the parse: best and median of 5; JSON: 1).",
         "",
         table(["stage", "CPU"], rows_b),
         "",

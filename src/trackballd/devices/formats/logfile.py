@@ -697,7 +697,7 @@ _BLOCK_LINE_BYTES = re.compile(
 )
 # 256 KB of lines at a time: their blocks (~4.5 MB inflated, handed out as one RelRun) come
 # and go without malloc returning memory to the kernel and faulting it back in, which it
-# did every run or two with 1 MB (~18 MB inflated): 25 k page faults an hour, ~15 % of it
+# did every run or two with 1 MB (~18 MB inflated): up to 25 k page faults an hour
 _READ_CHUNK = 1 << 18
 _REL_HEAD = b'{"k":"rels","d":"'
 # A block whose base64 is at most this long is inflated in one `zlib.decompress` call (the
