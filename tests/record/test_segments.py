@@ -259,3 +259,18 @@ def test_a_run_of_blocks_is_one_item(tmp_path) -> None:
     items = list(open_recording(_write(tmp_path, lines)).items(runs=True))
     assert len(items) < 10 and sum(len(r) for _, r in items) == 50_000
     assert items[0][0] == 2  # the line of the run's first block
+
+
+def test_blocks_one_by_one_give_the_same_columns(tmp_path) -> None:
+    """A recording whose items come block by block (`RelBlock`, as `items()` without runs
+    gives them) is cut and decoded the same way."""
+    p = _write(tmp_path, _lines(7))
+    rec = open_recording(p)
+    items = rec._items
+    assert items is not None
+    rec._items = lambda runs: items(False)
+    assert any(isinstance(r, RelBlock) for _, r in rec.items(runs=True))
+    segs = []
+    for kind, a, b in Replayer(rec, PipelineConfig(), max_run=120)._segments():
+        segs.append((kind, a, b))
+    _same((segs, rec.stats.skipped, None), _reference(p, 120, False))
