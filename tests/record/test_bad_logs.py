@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from trackballd.cli.main import main
@@ -81,3 +83,28 @@ def test_binary_garbage_file(tmp_path, capsys) -> None:
     assert _replay(p) == 2
     err = capsys.readouterr().err
     assert f"{p}:2:" in err and "Traceback" not in err
+
+
+def test_corrupt_blocks_named_or_skipped_and_counted(tmp_path, capsys) -> None:
+    """The same for the compact form's blocks (the replay's fast path reads those)."""
+    log = capture_sim(tmp_path, "sim://demo?rate=1000", 3.0)
+    lines = log.read_text().splitlines(keepends=True)
+    blocks = [i for i, x in enumerate(lines) if x.startswith('{"k":"rels"')]
+    assert len(blocks) > 20
+    a, b = blocks[5], blocks[12]
+    lost = sum(int(lines[i].split('"n":')[1].split(",")[0]) for i in (a, b))
+    lines[a] = lines[a].replace('"z":"', '"z":"AAAA')  # no longer a zlib stream
+    lines[b] = lines[b].replace('"n":', '"n":1')  # says more readings than it holds
+    log.write_text("".join(lines))
+    assert _replay(log) == 2
+    err = capsys.readouterr().err
+    assert f"{log}:{a + 1}: corrupt block data" in err and "Traceback" not in err
+    assert _replay(log, "--skip-bad") == 0
+    err = capsys.readouterr().err
+    assert f"skipped 2 bad line(s) of {log}: line {a + 1}, {b + 1}" in err
+    m = re.search(r"replayed (\d+) readings", err)
+    assert m is not None
+    whole = capture_sim(tmp_path, "sim://demo?rate=1000", 3.0, name="whole.jsonl")
+    assert _replay(whole) == 0
+    m_whole = re.search(r"replayed (\d+) readings", capsys.readouterr().err)
+    assert m_whole is not None and int(m.group(1)) == int(m_whole.group(1)) - lost
