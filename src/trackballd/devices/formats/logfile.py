@@ -731,11 +731,12 @@ def iter_log_file(
 ) -> tuple[dict[str, Any], Iterator[tuple[int, Record | Block | RelRun]]]:
     """`iter_log_lines` for a log opened in binary mode: the same records, blocks, line
     numbers and errors, read 256 KB at a time. A `rels` block line as `encode_rel_block`
-    writes it is cut apart with `bytes.find` (a regex walking the base64 costs more than
-    inflating it), its base64 decoded strictly and inflated in one call; any other block
-    line goes through a regex, and any other line, or a block that is not right in any
-    way, through `decode_line` (UTF-8, bad bytes replaced, as the text reader does), which
-    says what is wrong. `done[0]`: bytes read so far (for progress).
+    writes it is known by one `startswith` of the head of the last one (the same device
+    and size), else cut apart with `bytes.find` (a regex walking the base64 costs more
+    than inflating it); its base64 is decoded strictly and inflated in one call. Any other
+    block line goes through a regex, and any other line, or a block that is not right in
+    any way, through `decode_line` (UTF-8, bad bytes replaced, as the text reader does),
+    which says what is wrong. `done[0]`: bytes read so far (for progress).
 
     `runs`: consecutive `rels` blocks of one device come as one `RelRun` (with the line of
     its first block) instead of one `RelBlock` each, at most a read chunk's worth; the
