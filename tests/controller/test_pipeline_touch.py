@@ -177,15 +177,17 @@ def test_pure_twist_changes_only_the_roll_about_the_view_axis(c, d, tri, sym, ta
     pad.touch({1: (c[0] - dx, c[1] - dy), 2: (c[0] + dx, c[1] + dy)})
     (pose,) = pad.touch({1: (c[0] - ex, c[1] - ey), 2: (c[0] + ex, c[1] + ey)})
     theta = math.atan2(q, p)
+    # 1e-11 rad: the twist angle comes out of a few dozen roundings of finger offsets up to
+    # ~1e5 pad units (a case at 1.05e-12 was seen); a wrong twist is off by far more
     assert pose.rbt.t == pytest.approx(start.t, abs=1e-12)
     if target == EYE_TARGET:
         # ego motion: the eye rolls the other way about its own view axis
         turn = rot(start.r).inv() * rot(pose.rbt.r)
-        assert (turn * Rotation.from_rotvec([0, 0, -theta]).inv()).magnitude() < 1e-12
+        assert (turn * Rotation.from_rotvec([0, 0, -theta]).inv()).magnitude() < 1e-11
     else:
         axis = rot(eye0.r).apply([0, 0, 1])  # the view axis, towards the viewer, in the world
         turn = rot(pose.rbt.r) * rot(start.r).inv()
-        assert (turn * Rotation.from_rotvec(theta * axis).inv()).magnitude() < 1e-12
+        assert (turn * Rotation.from_rotvec(theta * axis).inv()).magnitude() < 1e-11
 
 
 def test_twist_past_half_a_turn_goes_on_without_a_sign_flip() -> None:
