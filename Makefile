@@ -33,10 +33,16 @@ test: system $(STAMP)
 # The kernel tier: the distribution's kernel in QEMU (TCG), uhid virtual devices, the
 # tests in tests/kernel run inside it (docs/architecture.md, "Test tiers").
 # Exit 77 from the runner means it cannot run here (no QEMU or kernel image).
+# Python in the guest is ~10x slower and cannot keep what it compiles (a tmpfs overlay
+# on a read-only host root), so the host compiles first: bytecode for every module, and
+# pytest's assert-rewritten test modules (a collection with bytecode writing on). No
+# kernel test uses hypothesis: its plugin's imports and end-of-run summary cost ~15 s.
+KERNEL_PYTEST = $(PY) -m pytest -q -p no:cacheprovider -p no:hypothesispytest --color=no
 test-kernel: system $(STAMP)
 	@$(PY) -m compileall -q src tests >/dev/null
-	@python3 scripts/kernel_vm.py --timeout 420 -- $(PY) -m pytest -q -p no:cacheprovider \
-		--color=no --durations=12 tests/kernel; rc=$$?; \
+	@env -u PYTHONDONTWRITEBYTECODE $(KERNEL_PYTEST) --collect-only tests/kernel >/dev/null
+	@python3 scripts/kernel_vm.py --timeout 420 -- $(KERNEL_PYTEST) \
+		--durations=12 tests/kernel; rc=$$?; \
 	if [ $$rc = 77 ]; then echo "test-kernel: SKIPPED (see the reason above)"; exit 0; fi; exit $$rc
 
 lint: $(STAMP)

@@ -12,6 +12,7 @@ import os
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -46,17 +47,21 @@ class DataFile:
 
 def data_files(*subdirs: str, suffixes: tuple[str, ...] = (".rdesc", ".hid")) -> list[DataFile]:
     """Every hid-recorder file with a report descriptor under tests/data/hid/<subdirs>."""
+    return [f for sub in subdirs for f in _data_files(sub, suffixes)]
+
+
+@cache  # most test files want these at collection: parse each one once (Python is slow here)
+def _data_files(sub: str, suffixes: tuple[str, ...]) -> tuple[DataFile, ...]:
     out = []
-    for sub in subdirs:
-        for p in sorted((DATA / sub).glob("*")):
-            if p.suffix not in suffixes:
-                continue
-            rec = parse_hid_recording(p.read_text(encoding="utf-8"), str(p))
-            for dev in rec.devices:
-                if dev.descriptor:
-                    out.append(DataFile(p, dev))
-                    break
-    return out
+    for p in sorted((DATA / sub).glob("*")):
+        if p.suffix not in suffixes:
+            continue
+        rec = parse_hid_recording(p.read_text(encoding="utf-8"), str(p))
+        for dev in rec.devices:
+            if dev.descriptor:
+                out.append(DataFile(p, dev))
+                break
+    return tuple(out)
 
 
 # Kernel drivers that refuse a uhid device: hid-uclogic and hid-lg check hid_is_usb()

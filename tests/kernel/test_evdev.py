@@ -165,6 +165,8 @@ def test_syn_dropped_resyncs_a_button_released_in_the_gap(make_uhid) -> None:
 
 
 def test_devices_lists_the_evdev_node(make_uhid) -> None:
+    """The real `trackballd devices` command, a new process as a user runs it (the tier's
+    other listings call the CLI's `main` in-process: each interpreter costs ~15 s here)."""
     _dev, node = mouse(make_uhid, 0x0E05)
     out = subprocess.run(
         [TRACKBALLD, "devices", "--json", "--probe-grab"],

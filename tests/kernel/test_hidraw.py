@@ -9,12 +9,10 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
+from trackballd.cli.main import main
 from trackballd.devices.hid import backend as B
 from trackballd.devices.urls import parse_device_url
 
@@ -22,7 +20,6 @@ from .conftest import DataFile, data_files, special_drivers, uhid_for
 from .uhid import BUS_BLUETOOTH, BUS_I2C, Nodes, UhidDevice, create_many
 
 FILES = data_files("descriptors", "recordings", "spacemouse")
-TRACKBALLD = str(Path(sys.executable).with_name("trackballd"))
 
 
 @pytest.fixture(scope="module")
@@ -53,12 +50,13 @@ def test_every_descriptor_gets_a_driver_and_a_hidraw_node(coldplug) -> None:
     assert drivers["wacom_intuos_s_ctl4100_056a_0374.rdesc"] == "wacom"
 
 
-def test_devices_lists_each_with_its_kind_and_opens(coldplug) -> None:
-    """`trackballd devices --all --json`, the command a user runs, on the real nodes."""
-    out = subprocess.run(
-        [TRACKBALLD, "devices", "--all", "--json"],
-        capture_output=True, text=True, timeout=300, check=True,
-    ).stdout  # fmt: skip
+def test_devices_lists_each_with_its_kind_and_opens(coldplug, capsys) -> None:
+    """`trackballd devices --all --json`, the command a user runs, on the real nodes.
+    In-process (the CLI's `main`): a new interpreter costs ~15 s under TCG and proves
+    nothing about the listing; test_evdev.py runs the real command as a subprocess."""
+    capsys.readouterr()
+    assert main(["devices", "--all", "--json"]) == 0
+    out = capsys.readouterr().out
     listed = {d["path"]: d for d in map(json.loads, out.splitlines())}
     checked = 0
     for f, _dev, nodes in coldplug.values():

@@ -17,17 +17,13 @@ REPORT_TYPE_NOTIF_DEVICE_PAIRED 0x41; REPORT_TYPE_MOUSE 0x02; STD_MOUSE = bit 2)
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import time
-from pathlib import Path
 
+from trackballd.cli.main import main
 from trackballd.devices.hid import backend as B
 from trackballd.devices.urls import parse_device_url
 
-from .uhid import UhidDevice, load_modalias
+from .uhid import UhidDevice, load_modalias, wait_until
 
-TRACKBALLD = str(Path(sys.executable).with_name("trackballd"))
 # Interface 2: HID++ short (0x10) and long (0x11), DJ short (0x20) and long (0x21).
 IFACE2 = bytes.fromhex(
     "0600ff0901a1018510750895061500 26ff0009018100 09019100c0"
@@ -48,7 +44,7 @@ def dj_mouse(dx: int, dy: int, buttons: int = 0) -> bytes:
     return dj_short(SLOT, 0x02, buttons.to_bytes(2, "little") + xy + b"\0\0")
 
 
-def test_receiver_child_is_listed_and_opened_by_the_receiver_url(make_uhid) -> None:
+def test_receiver_child_is_listed_and_opened_by_the_receiver_url(make_uhid, capsys) -> None:
     iface2: UhidDevice = make_uhid(IFACE2, name="Logitech USB Receiver", vid=0x046D, pid=0xC52B)
 
     def firmware(data: bytes) -> None:
@@ -59,23 +55,28 @@ def test_receiver_child_is_listed_and_opened_by_the_receiver_url(make_uhid) -> N
     iface2.on_request = firmware
     load_modalias(iface2.start_create())
     assert iface2.wait_nodes().driver == "logitech-djreceiver"
-    deadline = time.monotonic() + 30
-    child = None
-    while time.monotonic() < deadline:
+
+    def child_with_hidraw():
         child = iface2.nodes(phys_suffix=f":{SLOT}")
-        if child is None:
+        return child if child is not None and child.hidraw else None
+
+    def nudge() -> None:  # no uevent for a while and no child yet
+        if iface2.nodes(phys_suffix=f":{SLOT}") is None:
             iface2.send(dj_mouse(0, 0))  # unknown slot: the driver asks for the list again
-        elif child.hidraw:
-            break
-        time.sleep(0.2)
-    assert child is not None and child.hidraw, "hid-logitech-dj made no child device"
+
+    # The child device, its driver and its hidraw node each announce themselves by uevent.
+    child = wait_until(
+        child_with_hidraw, 30, "hid-logitech-dj made no child device", quiet_s=0.5, on_quiet=nudge
+    )
     # udev would also load hid-logitech-hidpp for the child; it wants HID++ answers this
     # stand-in does not give, so the child is left to hid-generic (loaded above).
     assert child.sysfs.name.startswith(f"0003:046D:{WPID:04X}."), child
 
-    out = subprocess.run(
-        [TRACKBALLD, "devices", "--json"], capture_output=True, text=True, timeout=300, check=True
-    ).stdout
+    # `trackballd devices`, in-process: the listing's code, not the command line, is the
+    # point here (tests/kernel/test_evdev.py runs the real command in a subprocess).
+    capsys.readouterr()
+    assert main(["devices", "--json"]) == 0
+    out = capsys.readouterr().out
     listed = {d["path"]: d for d in map(json.loads, out.splitlines())}
     assert child.hidraw[0] in listed, listed.keys()
     assert listed[child.hidraw[0]]["kind"] == "relative", listed[child.hidraw[0]]

@@ -8,6 +8,11 @@ so no driver waits out its 5 s timeout. Without udev in the guest, `load_driver(
 what udev's `kmod load $env{MODALIAS}` would: modprobe the drivers the device's
 modalias names (hid-generic, hid-a4tech, hid-kye, hid-multitouch, ...).
 
+Waiting for what the kernel makes of a device is waiting on its uevents (`wait_until`):
+each step (the HID device added, a driver bound, a hidraw or event node made) is
+announced on the kernel's uevent socket after it is in sysfs and /dev, so the state is
+re-read when one comes, never on a timer.
+
 hid-tools' `hidtools.uhid.UHIDDevice` does the same (GPL-2.0, test-only would be fine);
 this one is ours so the tier depends on nothing but the kernel's documented ABI.
 """
@@ -25,7 +30,13 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
+from typing import TypeVar
+
+from trackballd.devices.hotplug import KernelUevents
+
+T = TypeVar("T")
 
 UHID_DESTROY = 1
 UHID_START = 2
@@ -119,7 +130,7 @@ class UhidDevice:
         self._write(UHID_CREATE2, body)
         self._thread = threading.Thread(target=self._answer, daemon=True, name="uhid")
         self._thread.start()
-        return self._wait(lambda: self._find_sysfs(), timeout_s, "its sysfs device")
+        return wait_until(lambda: self._find_sysfs(), timeout_s, "uhid device: no sysfs device")
 
     def wait_nodes(self, *, timeout_s: float = 20.0, hidraw: bool = True) -> Nodes:
         """The device's nodes once its driver is bound and (if asked) it has a hidraw node."""
@@ -130,7 +141,7 @@ class UhidDevice:
                 return None
             return n if all(os.path.exists(p) for p in n.hidraw + n.events) else None
 
-        return self._wait(ready, timeout_s, "a bound driver and its device nodes")
+        return wait_until(ready, timeout_s, "uhid device: no bound driver and device nodes")
 
     def nodes(self, phys_suffix: str = "") -> Nodes | None:
         """This device's nodes; with `phys_suffix` (":1"), those of a child HID device
@@ -182,17 +193,6 @@ class UhidDevice:
                     return d
         return None
 
-    @staticmethod
-    def _wait(probe, timeout_s: float, what: str):
-        deadline = time.monotonic() + timeout_s
-        while True:
-            got = probe()
-            if got is not None:
-                return got
-            if time.monotonic() > deadline:
-                raise UhidError(f"uhid device: no {what} after {timeout_s:.0f} s")
-            time.sleep(0.01)
-
     def _answer(self) -> None:
         """Reply to the kernel's requests; remember outputs (LED, mode switches)."""
         while not self._stop.is_set():
@@ -240,28 +240,67 @@ def create_many(devices: list[UhidDevice], *, timeout_s: float = 60.0) -> list[N
     each one's nodes, or None where no driver bound it (a driver that wants a real USB
     transport refuses a uhid device: see `resolve_modalias`)."""
     dirs = [d.start_create(timeout_s=timeout_s) for d in devices]
-    load_modalias(*dirs)
-    deadline = time.monotonic() + timeout_s
     found: dict[int, Nodes] = {}
-    stable_since = time.monotonic()
-    while len(found) < len(devices) and time.monotonic() < deadline:
-        grew = False
+
+    def all_bound() -> bool | None:
         for i, d in enumerate(devices):
             if i in found:
                 continue
             n = d.nodes()
             if n and n.driver and n.hidraw and all(os.path.exists(p) for p in n.hidraw):
                 found[i] = n
-                grew = True
-        if grew:
-            stable_since = time.monotonic()
-        elif time.monotonic() - stable_since > 3.0:
-            break  # probing is over: modprobe returned and nothing bound for 3 s
-        time.sleep(0.02)
+        return True if len(found) == len(devices) else None
+
+    events = KernelUevents()  # before the modprobe: none of its binds is missed
+    try:
+        load_modalias(*dirs)
+        # modprobe has returned, so every driver it loaded has probed what it claims;
+        # 3 s with no uevent at all (no bind, no node) means the rest stays unbound.
+        with contextlib.suppress(UhidError):
+            wait_until(all_bound, timeout_s, "", events=events, quiet_s=3.0)
+    finally:
+        events.close()
     return [found.get(i) for i in range(len(devices))]
 
 
-def resolve_modalias(alias: str) -> list[str]:
+def wait_until(
+    probe: Callable[[], T | None],
+    timeout_s: float,
+    what: str,
+    *,
+    events: KernelUevents | None = None,
+    quiet_s: float | None = None,
+    on_quiet: Callable[[], None] | None = None,
+) -> T:
+    """`probe()`'s first result that is not None, probed again on every kernel uevent.
+
+    The uevent socket is open before the first probe, so a change between the probe and
+    the wait still wakes it. `UhidError(what)` after `timeout_s`; with `quiet_s`, also
+    after that long without any uevent, unless `on_quiet` is given: then it is called
+    (a nudge to the device, say) and the wait goes on.
+    """
+    src = KernelUevents() if events is None else events
+    try:
+        deadline = time.monotonic() + timeout_s
+        while (got := probe()) is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise UhidError(f"{what} after {timeout_s:.0f} s")
+            wait = left if quiet_s is None else min(left, quiet_s)
+            if select.select([src.fileno()], [], [], wait)[0]:
+                src.receive()
+            elif quiet_s is not None and wait == quiet_s:
+                if on_quiet is None:
+                    raise UhidError(f"{what}: no uevent for {quiet_s:.0f} s")
+                on_quiet()
+        return got
+    finally:
+        if events is None:
+            src.close()
+
+
+@cache  # one kernel, one set of modules per boot: an alias resolves the same each time
+def resolve_modalias(alias: str) -> tuple[str, ...]:
     """The modules udev would load for a modalias (`modprobe -R`)."""
     r = subprocess.run(["modprobe", "-R", alias], capture_output=True, text=True, check=False)
-    return r.stdout.split()
+    return tuple(r.stdout.split())
