@@ -35,9 +35,11 @@ test: system $(STAMP)
 # Exit 77 from the runner means it cannot run here (no QEMU or kernel image).
 # Python in the guest is ~10x slower and cannot keep what it compiles (a tmpfs overlay
 # on a read-only host root), so the host compiles first: bytecode for every module, and
-# pytest's assert-rewritten test modules (a collection with bytecode writing on). No
-# kernel test uses hypothesis: its plugin's imports and end-of-run summary cost ~15 s.
-KERNEL_PYTEST = $(PY) -m pytest -q -p no:cacheprovider -p no:hypothesispytest --color=no
+# pytest's assert-rewritten test modules (a collection with bytecode writing on). Only
+# the plugin the tier uses is loaded (pytest-timeout): the entry-point scan over every
+# installed package, and hypothesis' plugin (its imports, rewritten by pytest, and its
+# end-of-run summary), are seconds of a slow guest for nothing.
+KERNEL_PYTEST = $(PY) -m pytest -q -p no:cacheprovider --disable-plugin-autoload -p pytest_timeout --color=no
 test-kernel: system $(STAMP)
 	@$(PY) -m compileall -q src tests >/dev/null
 	@env -u PYTHONDONTWRITEBYTECODE $(KERNEL_PYTEST) --collect-only tests/kernel >/dev/null
