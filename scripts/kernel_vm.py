@@ -4,7 +4,8 @@
 The guest sees this machine's own root filesystem, read-only over 9p with a tmpfs
 overlay for writes, so the host's Python, the project's .venv and its tests run in
 the guest as they are. A second 9p share (read-write) carries the command in and its
-exit status out. No KVM here: TCG emulation (boot ~10 s; Python ~5-10x slower).
+exit status out. No KVM here: TCG emulation (boot ~6 s; Python ~5-10x slower, imports
+slower still: every module is files read over 9p).
 
     python3 scripts/kernel_vm.py [--timeout S] [--memory MB] -- COMMAND...
 

@@ -126,6 +126,7 @@ def run_daemon_inline(tmp_path: Path, args: list[str], body) -> None:
         root.setLevel(old_level)
     if failed:
         raise failed[0]
+    assert not t.is_alive(), "the daemon stopped while the test was still running"
 
 
 def _status(client: PoseClient, url: str) -> str:

@@ -291,7 +291,7 @@ def wait_until(
                 src.receive()
             elif quiet_s is not None and wait == quiet_s:
                 if on_quiet is None:
-                    raise UhidError(f"{what}: no uevent for {quiet_s:.0f} s")
+                    raise UhidError(f"{what}: no uevent for {quiet_s:g} s")
                 on_quiet()
         return got
     finally:
