@@ -82,6 +82,8 @@ ip link set lo up 2>/dev/null || busybox ip link set lo up 2>/dev/null || true
 modprobe uhid && modprobe evdev || echo "stage2: modprobe uhid/evdev failed"
 export TRACKBALLD_KERNEL_GUEST=1 HOME=/root PYTHONDONTWRITEBYTECODE=1
 cd {repo}
+# Boot and stage 2 apart from the command's own time (the guest's clock, seconds).
+echo "kernel tier: guest ready after $(cut -d' ' -f1 /proc/uptime) s" >/dev/console
 ( {command} ) </dev/null >/dev/console 2>&1
 echo $? > /run/tb/rc
 sync
