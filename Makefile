@@ -37,10 +37,18 @@ test: system $(STAMP)
 # The kernel tier: the distribution's kernel in QEMU (TCG), uhid virtual devices, the
 # tests in tests/kernel run inside it (docs/architecture.md, "Test tiers").
 # Exit 77 from the runner means it cannot run here (no QEMU or kernel image).
+# Python in the guest is ~10x slower and cannot keep what it compiles (a tmpfs overlay
+# on a read-only host root), so the host compiles first: bytecode for every module, and
+# pytest's assert-rewritten test modules (a collection with bytecode writing on). Only
+# the plugin the tier uses is loaded (pytest-timeout): the entry-point scan over every
+# installed package, and hypothesis' plugin (its imports, rewritten by pytest, and its
+# end-of-run summary), are seconds of a slow guest for nothing.
+KERNEL_PYTEST = $(PY) -m pytest -q -p no:cacheprovider --disable-plugin-autoload -p pytest_timeout --color=no
 test-kernel: system $(STAMP)
 	@$(PY) -m compileall -q src tests >/dev/null
-	@python3 scripts/kernel_vm.py --timeout 420 -- $(PY) -m pytest -q -p no:cacheprovider \
-		--color=no --durations=12 tests/kernel; rc=$$?; \
+	@env -u PYTHONDONTWRITEBYTECODE $(KERNEL_PYTEST) --collect-only tests/kernel >/dev/null
+	@python3 scripts/kernel_vm.py --timeout 420 -- $(KERNEL_PYTEST) \
+		--durations=12 tests/kernel; rc=$$?; \
 	if [ $$rc = 77 ]; then echo "test-kernel: SKIPPED (see the reason above)"; exit 0; fi; exit $$rc
 
 lint: $(STAMP)

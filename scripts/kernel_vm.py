@@ -4,7 +4,8 @@
 The guest sees this machine's own root filesystem, read-only over 9p with a tmpfs
 overlay for writes, so the host's Python, the project's .venv and its tests run in
 the guest as they are. A second 9p share (read-write) carries the command in and its
-exit status out. No KVM here: TCG emulation (boot ~10 s; Python ~5-10x slower).
+exit status out. No KVM here: TCG emulation (boot ~6 s; Python ~5-10x slower, imports
+slower still: every module is files read over 9p).
 
     python3 scripts/kernel_vm.py [--timeout S] [--memory MB] -- COMMAND...
 
@@ -81,6 +82,8 @@ ip link set lo up 2>/dev/null || busybox ip link set lo up 2>/dev/null || true
 modprobe uhid && modprobe evdev || echo "stage2: modprobe uhid/evdev failed"
 export TRACKBALLD_KERNEL_GUEST=1 HOME=/root PYTHONDONTWRITEBYTECODE=1
 cd {repo}
+# Boot and stage 2 apart from the command's own time (the guest's clock, seconds).
+echo "kernel tier: guest ready after $(cut -d' ' -f1 /proc/uptime) s" >/dev/console
 ( {command} ) </dev/null >/dev/console 2>&1
 echo $? > /run/tb/rc
 sync
