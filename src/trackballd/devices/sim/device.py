@@ -554,7 +554,13 @@ class SimulatedDevice:
             # stamps the reports it drained when the read returns: making a reading is the
             # device's part, which real hardware does before its report arrives.
             t_read = self.clock.monotonic_ns()
-            out = [r if isinstance(r, DeviceStatus) else replace(r, t_ns=t_read) for r in out]
+            # In place: this read made these readings and nothing holds them yet, and
+            # `dataclasses.replace` (~4 us a reading here) would count against the daemon's
+            # latency as no real backend's stamping does.
+            setattr_ = object.__setattr__
+            for r in out:
+                if not isinstance(r, DeviceStatus):
+                    setattr_(r, "t_ns", t_read)
         if lost is not None:
             ms = (lost.until_ns - lost.at_ns) / 1e6
             msg = f"{self.device_id}: unplugged (fault injection) for {ms:.0f} ms"
