@@ -15,6 +15,7 @@ import pytest
 from trackballd.cli.main import main
 from trackballd.devices.hid import backend as B
 from trackballd.devices.urls import parse_device_url
+from trackballd.errors import DeviceError, UnsupportedDevice
 
 from .conftest import DataFile, data_files, special_drivers, uhid_for
 from .uhid import BUS_BLUETOOTH, BUS_I2C, Nodes, UhidDevice, create_many
@@ -161,3 +162,31 @@ def test_special_driver_is_loaded_from_the_modalias(make_uhid) -> None:
     assert special_drivers(3, 0x09DA, 0x0006) == ["hid_a4tech"]
     with B.device_from_url(parse_device_url("hid://09da:0006"), "a4") as hd:
         assert hd.entry is not None and hd.entry.path == nodes.hidraw[0]
+
+
+def test_a_device_unplugged_while_it_opens_is_retried_not_refused(make_uhid, monkeypatch) -> None:
+    """A mouse pulled out between the open of its node and the read of its descriptor
+    (test_hotplug's burst of plugs caught that once, and the daemon gave the device up for
+    good) fails that open as any unplug does, to be retried, not as a device whose
+    descriptor cannot be read. The unplug is timed here by running it just before the
+    real hidapi reads the descriptor; the failure that follows is the kernel's own."""
+    (m90,) = [f for f in FILES if f.id.startswith("logitech_m90_")]
+    dev = make_uhid(m90)
+    nodes = dev.create()
+    fd = os.open(nodes.hidraw[0], os.O_RDWR)
+    try:
+        assert not B._unplugged(fd)  # a live device answers
+        real = B.handle_descriptor
+
+        def unplug_first(handle: object) -> bytes | None:
+            dev.destroy()
+            return real(handle)
+
+        monkeypatch.setattr(B, "handle_descriptor", unplug_first)
+        hd = B.device_from_url(parse_device_url("hid://046d:c05a"), "m90")
+        with pytest.raises(DeviceError, match="unplugged while opening") as got:
+            hd.open()
+        assert not isinstance(got.value, UnsupportedDevice)
+        assert B._unplugged(fd)  # and the node we still hold says so too
+    finally:
+        os.close(fd)

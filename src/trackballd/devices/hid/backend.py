@@ -63,6 +63,7 @@ opening the receiver (hid://046d:c52b) opens its child pointer, saying so.
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import os
 import re
@@ -460,6 +461,28 @@ def sysfs_descriptor(path: str, sysfs_root: str = SYSFS_HIDRAW) -> bytes | None:
         return None
 
 
+# HIDIOCGRDESCSIZE, _IOR('H', 0x01, int) (linux/hidraw.h)
+_HIDIOCGRDESCSIZE = 0x80044801
+
+
+def _unplugged(fd: int | None) -> bool:
+    """Whether the hidraw node open on `fd` has lost its device. The kernel fails a gone
+    device's hidraw ioctls with ENODEV (drivers/hid/hidraw.c, `hidraw_ioctl`) before
+    devtmpfs unlinks the node (then st_nlink is 0; a new device may already have a node
+    of the same name), so both are asked. None (a libusb path, a fake): not known."""
+    if fd is None:
+        return False
+    try:
+        if os.fstat(fd).st_nlink == 0:
+            return True
+        import fcntl
+
+        fcntl.ioctl(fd, _HIDIOCGRDESCSIZE, bytearray(4))
+    except OSError as e:
+        return e.errno in (errno.ENODEV, errno.EBADF)
+    return False
+
+
 def handle_descriptor(handle: Any) -> bytes | None:
     """hidapi >= 0.14's get_report_descriptor(), or None when missing or failing.
 
@@ -850,6 +873,15 @@ class HidDevice:
             decoder = self._make_decoder(handle, e, profile)
             with HIDAPI_LOCK:
                 handle.set_nonblocking(1)
+        except UnsupportedDevice as ex:
+            gone = _unplugged(fd)
+            close_handle(handle)
+            if gone:
+                # Pulled out while we read its descriptor: the read failed (or came back
+                # cut short) because the device went, not because we cannot decode it,
+                # so this is an open to retry, not a device to give up on.
+                raise DeviceError(f"{e.name} ({e.path}) was unplugged while opening") from ex
+            raise
         except BaseException:
             close_handle(handle)
             raise
