@@ -171,7 +171,8 @@ def test_a_device_unplugged_while_it_opens_is_retried_not_refused(make_uhid, mon
     descriptor cannot be read. The unplug is timed here by running it just before the
     real hidapi reads the descriptor; the failure that follows is the kernel's own."""
     (m90,) = [f for f in FILES if f.id.startswith("logitech_m90_")]
-    dev = make_uhid(m90)
+    # its own vid:pid: this module's other tests keep a real M90 (046d:c05a) plugged in
+    dev = make_uhid(m90.device.descriptor, vid=0x1209, pid=0x0DE1, name="trackballd unplug")
     nodes = dev.create()
     fd = os.open(nodes.hidraw[0], os.O_RDWR)
     try:
@@ -183,7 +184,7 @@ def test_a_device_unplugged_while_it_opens_is_retried_not_refused(make_uhid, mon
             return real(handle)
 
         monkeypatch.setattr(B, "handle_descriptor", unplug_first)
-        hd = B.device_from_url(parse_device_url("hid://046d:c05a"), "m90")
+        hd = B.device_from_url(parse_device_url("hid://1209:0de1"), "m90")
         with pytest.raises(DeviceError, match="unplugged while opening") as got:
             hd.open()
         assert not isinstance(got.value, UnsupportedDevice)
