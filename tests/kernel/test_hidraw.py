@@ -191,3 +191,56 @@ def test_a_device_unplugged_while_it_opens_is_retried_not_refused(make_uhid, mon
         assert B._unplugged(fd)  # and the node we still hold says so too
     finally:
         os.close(fd)
+
+
+def test_an_open_in_the_middle_of_an_unplug_waits_for_the_device_to_go(
+    make_uhid, monkeypatch
+) -> None:
+    """A device being destroyed loses its input nodes and sysfs before its hidraw node;
+    an open landing in between reads no descriptor from either while the hidraw fd still
+    answers (the kernel tier's hotplug burst did that). The open waits to see the device
+    go and fails as an unplug, to be retried. The reads are made to fail as they do in
+    that window; the destroy and the ENODEV that ends the wait are the kernel's."""
+    import threading
+
+    (m90,) = [f for f in FILES if f.id.startswith("logitech_m90_")]
+    dev = make_uhid(m90.device.descriptor, vid=0x1209, pid=0x0DE2, name="trackballd unplug 2")
+    dev.create()
+    timer = threading.Timer(0.3, dev.destroy)
+
+    def unreadable(*_args: object) -> None:
+        if not timer.is_alive():
+            timer.start()  # the device is still there now, and goes in 0.3 s
+        return None
+
+    monkeypatch.setattr(B, "handle_descriptor", unreadable)
+    monkeypatch.setattr(B, "sysfs_descriptor", unreadable)
+    hd = B.device_from_url(parse_device_url("hid://1209:0de2"), "m90")
+    try:
+        with pytest.raises(DeviceError, match="unplugged while opening") as got:
+            hd.open()
+        assert not isinstance(got.value, UnsupportedDevice)
+    finally:
+        timer.join()
+
+
+def test_a_descriptor_unreadable_once_is_read_again_on_a_device_that_stays(
+    make_uhid, monkeypatch
+) -> None:
+    """The other way out of that wait: the device is still there, so its descriptor is
+    read once more (here the real read), and the open goes on."""
+    (m90,) = [f for f in FILES if f.id.startswith("logitech_m90_")]
+    dev = make_uhid(m90.device.descriptor, vid=0x1209, pid=0x0DE3, name="trackballd stays")
+    dev.create()
+    real, calls = B.handle_descriptor, []
+
+    def fails_once(handle: object) -> bytes | None:
+        calls.append(1)
+        return None if len(calls) == 1 else real(handle)
+
+    monkeypatch.setattr(B, "handle_descriptor", fails_once)
+    monkeypatch.setattr(B, "sysfs_descriptor", lambda *a: None)
+    monkeypatch.setattr(B, "UNPLUG_SETTLE_S", 0.2)
+    with B.device_from_url(parse_device_url("hid://1209:0de3"), "m90") as hd:
+        assert hd.decoder is not None and hd.descriptor_source == "hidapi"
+        assert len(calls) == 2

@@ -331,3 +331,23 @@ def test_quirks_is_the_url_word_and_profile_still_reads(caplog):
     assert "?profile= is now ?quirks=" in caplog.text
     with pytest.raises(DeviceError, match="unknown HID quirks 'trackball'"):
         B.device_from_url(parse_device_url("hid://256f:c635?quirks=trackball"), "x", api=api)
+
+
+def test_goes_away_sees_a_node_unlinked_while_it_waits(tmp_path) -> None:
+    """`_goes_away` is the wait of an open whose descriptor could not be read: a node
+    that loses its last link (as devtmpfs unlinks a gone device's) ends it with True;
+    one that stays ends it with False when the time is up; no fd has nothing to ask."""
+    import os
+
+    from trackballd.devices.hid import backend as B
+
+    node = tmp_path / "hidraw9"
+    node.write_bytes(b"")
+    fd = os.open(node, os.O_RDONLY)
+    try:
+        assert B._goes_away(fd, within=0.05) is False
+        threading.Timer(0.1, node.unlink).start()
+        assert B._goes_away(fd, within=5.0) is True
+    finally:
+        os.close(fd)
+    assert B._goes_away(None, within=5.0) is False

@@ -483,6 +483,29 @@ def _unplugged(fd: int | None) -> bool:
     return False
 
 
+# How long an open whose descriptor could not be read waits to see the device go. A
+# device being destroyed loses its input nodes and sysfs first and its hidraw node last
+# (hid_disconnect: hidinput, then hidraw); in between, a descriptor read fails while
+# the hidraw fd still answers. The gap is microseconds on hardware and was long enough
+# under emulation for the kernel tier's hotplug burst to land an open in it.
+UNPLUG_SETTLE_S = 1.5
+
+
+def _goes_away(fd: int | None, within: float, step: float = 0.02) -> bool:
+    """Whether the hidraw node open on `fd` loses its device within `within` seconds."""
+    deadline = time.monotonic() + within
+    while True:
+        if _unplugged(fd):
+            return True
+        if fd is None or time.monotonic() >= deadline:
+            return False
+        time.sleep(step)
+
+
+class _DescriptorUnreadable(UnsupportedDevice):
+    """No descriptor from hidapi or sysfs: final only if the device is still there."""
+
+
 def handle_descriptor(handle: Any) -> bytes | None:
     """hidapi >= 0.14's get_report_descriptor(), or None when missing or failing.
 
@@ -870,7 +893,13 @@ class HidDevice:
                 f"cannot open {e.name} ({e.path}, {self.backend} backend): {why}"
             ) from ex
         try:
-            decoder = self._make_decoder(handle, e, profile)
+            try:
+                decoder = self._make_decoder(handle, e, profile)
+            except _DescriptorUnreadable:
+                if not _goes_away(fd, UNPLUG_SETTLE_S):
+                    decoder = self._make_decoder(handle, e, profile)  # still there: once more
+                else:
+                    raise
             with HIDAPI_LOCK:
                 handle.set_nonblocking(1)
         except UnsupportedDevice as ex:
@@ -925,7 +954,7 @@ class HidDevice:
         if desc is None:
             desc, self.descriptor_source = sysfs_descriptor(e.path, self.sysfs_root), "sysfs"
         if desc is None:
-            raise UnsupportedDevice(
+            raise _DescriptorUnreadable(
                 f"{e.name} ({e.path}): its report descriptor cannot be read (neither hidapi "
                 "nor sysfs gives it), so its report layout is unknown. A device starts in "
                 "report protocol (HID 1.11 section 7.2.6), not the boot layout; if you know "
