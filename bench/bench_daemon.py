@@ -428,39 +428,87 @@ def _default_coalesce_us() -> int:
     return DaemonSection().coalesce_us
 
 
-# (name, from column, to column) of the probe's rows; "client_rx" / "client_out" are the
-# client's: its recv returned, the pose in the caller's hand.
+# (name, from column, to column) of the probe's rows (bench/daemon_probe.py's COLUMNS);
+# "client_rx" / "client_out" are the client's: its recv returned, the pose in the
+# caller's hand. "per reading" divides by the batch's readings.
 STAGES = [
-    ("device read: wakeup + the read itself (the simulator generates the batch)", 0, 1),
-    ("ReconnectingSource: coalescing bookkeeping, the batch handed on", 1, 2),
-    ("the device thread to `_push_direct` (the generator, the loop in the thread)", 2, 3),
-    ("`_push_direct`: lock, checks", 3, 4),
-    ("`_process`: feed + bookkeeping, every reading of the batch", 4, 5),
-    ("  the same, per reading", -1, -1),
-    ("newest poses to `publish_now`", 5, 6),
-    ("`publish_now`: encode each target's newest pose, offer it to each client", 6, 7),
-    ("`write_now`: the frames to the socket (os.write)", 7, 8),
-    ("os.write returned -> the client's recv returned (kernel, client wakeup)", 8, 11),
-    ("client: decode, the pose in the caller's hand (PoseClient)", 11, 12),
-    ("total, reading stamped -> pose in the client's hand", 0, 12),
-    ("after the write, the device thread: state, recorder, ticks (off the path)", 8, 9),
+    ("device read: wakeup + the read itself (the simulator generates the batch)",
+     "reading_t_ns", "read_ret"),
+    ("ReconnectingSource: coalescing bookkeeping, the batch handed on",
+     "read_ret", "coalesced_ret"),
+    ("the device thread to `_push_direct` (the generator, the loop in the thread)",
+     "coalesced_ret", "push_in"),
+    ("`_push_direct`: lock, checks", "push_in", "newest_in"),
+    ("`Pipeline.newest`: the newest pose from the summed counts, before feeding",
+     "newest_in", "newest_out"),
+    ("to `publish_now`", "newest_out", "publish_in"),
+    ("`publish_now`: encode the pose, offer it to each client", "publish_in", "write_in"),
+    ("`write_now`: the frame to the socket (os.write)", "write_in", "write_out"),
+    ("os.write returned -> the client's recv returned (kernel, client wakeup)",
+     "write_out", "client_rx"),
+    ("client: decode, the pose in the caller's hand (PoseClient)", "client_rx", "client_out"),
+    ("total, reading stamped -> pose in the client's hand", "reading_t_ns", "client_out"),
+    ("after the write (off the path): `_process`, feed + bookkeeping, every reading",
+     "process_in", "process_out"),
+    ("  the same, per reading", "process_in", "process_out"),
+    ("after the write (off the path): all of it (feed, state, recorder, ticks)",
+     "write_out", "push_out"),
+]  # fmt: skip
+
+# A batch whose newest pose is not known before feeding (a button edge, a rim crossing):
+# fed first, as before `Pipeline.newest`.
+STAGES_FED_FIRST = [
+    ("`_push_direct` to `_process` (lock, checks, `newest` says no)", "push_in", "process_in"),
+    ("`_process`: feed + bookkeeping, every reading of the batch", "process_in", "process_out"),
+    ("newest poses to `publish_now`", "process_out", "publish_in"),
+    ("total, reading stamped -> pose in the client's hand", "reading_t_ns", "client_out"),
 ]
 
 
 def breakdown(rate_hz: int, duration_s: float, d: str) -> list[list[str]]:
     """The default configuration's direct path, read-stamped, under the stage probe."""
+    from bench.daemon_probe import COLUMNS
+
     out = os.path.join(d, f"probe{rate_hz}.npy")
     dm = daemon_run(rate_hz, duration_s, "sim", probe=out)
     stamps = np.load(out)
+    col = {c: i for i, c in enumerate((*COLUMNS, "client_rx", "client_out"))}
+    timed = [c for c in COLUMNS if c not in ("readings", "ahead")]
     by_t = {int(r[0]): r for r in stamps}
     joined = []
     for t_ns, rx, t_out in dm["client_rows"]:
         r = by_t.get(t_ns)
-        if r is not None and r[10] > 0 and all(r[1:10]):
-            joined.append([*r[:10], r[10], rx, t_out])
+        if r is None or r[col["readings"]] <= 0:
+            continue
+        if all(r[col[c]] for c in timed if c not in ("newest_in", "newest_out")):
+            joined.append([*r, rx, t_out])
     rows: list[list[str]] = []
     if not joined:
         return rows
+    a = np.array(joined, dtype=np.int64)
+    ahead = a[a[:, col["ahead"]] == 1]
+    fed = a[a[:, col["ahead"]] == 0]
+    for sel, stages, tag in ((ahead, STAGES, ""), (fed, STAGES_FED_FIRST, "fed first: ")):
+        if not len(sel):
+            continue
+        n = sel[:, col["readings"]]
+        for name, i, j in stages:
+            xs = (sel[:, col[j]] - sel[:, col[i]]) / 1e3
+            if name.strip().startswith("the same, per reading"):
+                xs = xs / n
+            p50, p99 = np.percentile(xs, [50, 99])
+            rows.append([f"{rate_hz} Hz", tag + name, f"{p50:.1f}", f"{p99:.1f}"])
+    n = a[:, col["readings"]]
+    rows.append([f"{rate_hz} Hz", "readings per batch (median)", f"{np.median(n):.0f}", ""])
+    rows.append(
+        [
+            f"{rate_hz} Hz",
+            "poses sent before their batch was fed (`Pipeline.newest`)",
+            f"{len(ahead) / len(a) * 100:.0f} %",
+            "",
+        ]
+    )
+    return rows
     a = np.array(joined, dtype=np.int64)
     n = a[:, 10]
     for name, i, j in STAGES:

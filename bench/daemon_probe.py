@@ -3,8 +3,8 @@
     python -m bench.daemon_probe STAMPS.npy run --config ... --socket ...
 
 Wraps (in this process only, nothing in the package changes) the simulator's `read`,
-`ReconnectingSource._read_coalesced`, `Daemon._push_direct`, `Daemon._process`,
-`PoseServer.publish_now` and `_Client.write_now`, and saves one row per batch the
+`ReconnectingSource._read_coalesced`, `Daemon._push_direct`, `Pipeline.newest`,
+`Daemon._process`, `PoseServer.publish_now` and `_Client.write_now`, and saves one row per batch the
 device thread handled: the batch's newest reading stamp, then when each stage began
 and ended (see `COLUMNS`). `bench_daemon` joins them with the client's receive times
 by the pose's `t_ns`. The wrappers cost ~1 us each, so these runs give a breakdown,
@@ -25,17 +25,21 @@ COLUMNS = (
     "read_ret",  # the device's read() returned
     "coalesced_ret",  # ReconnectingSource handed the batch on (its window, the generator)
     "push_in",  # Daemon._push_direct entered (lock taken next)
+    "newest_in",  # Pipeline.newest entered (the newest pose, before feeding)
+    "newest_out",
     "process_in",
     "process_out",  # feed + record + bookkeeping of every reading in the batch
-    "publish_in",  # PoseServer.publish_now entered
+    "publish_in",  # PoseServer.publish_now entered (the last call, if two)
     "write_in",  # _Client.write_now entered (poses encoded and offered)
     "write_out",  # os.write returned
     "push_out",  # _push_direct returned (state, recorder flush, tick check)
     "readings",  # how many readings the batch had
+    "ahead",  # 1: the newest pose went out before the batch was fed (Pipeline.newest)
 )
 
 
 def main(out: str, argv: list[str]) -> None:
+    from trackballd.controller import pipeline
     from trackballd.daemon import service
     from trackballd.devices import base, simulated
     from trackballd.stream import server
@@ -78,6 +82,18 @@ def main(out: str, argv: list[str]) -> None:
         return r
 
     base.ReconnectingSource._read_coalesced = coalesced  # type: ignore[method-assign]
+    orig_newest = pipeline.Pipeline.newest
+
+    def newest(self: pipeline.Pipeline, batch: list[object]) -> object:
+        if threading.get_ident() != tid[0]:
+            return orig_newest(self, batch)  # type: ignore[arg-type]
+        cur["newest_in"] = now()
+        r = orig_newest(self, batch)  # type: ignore[arg-type]
+        cur["newest_out"] = now()
+        cur["ahead"] = int(r is not None)
+        return r
+
+    pipeline.Pipeline.newest = newest  # type: ignore[method-assign]
     wrap(service.Daemon, "_process", "process_in", "process_out")
     wrap(server.PoseServer, "publish_now", "publish_in", None)
     wrap(server._Client, "write_now", "write_in", "write_out")
@@ -89,7 +105,7 @@ def main(out: str, argv: list[str]) -> None:
         cur["push_in"] = now()
         ok = orig_push(self, batch)  # type: ignore[arg-type]
         t = now()
-        if ok and batch and len(cur) >= 8:
+        if ok and batch and len(cur) >= 10:
             cur["push_out"] = t
             cur["reading_t_ns"] = batch[-1].t_ns  # type: ignore[attr-defined]
             cur["readings"] = len(batch)

@@ -25,7 +25,7 @@ motion of the drag).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from types import MappingProxyType
 
@@ -700,6 +700,69 @@ class Pipeline:
             f"Contacts, DeviceStatus, Tick), got {type(reading).__name__}"
         )
 
+    def newest(self, batch: Sequence[Reading]) -> tuple[Pose, int] | None:
+        """The last pose feeding `batch` would give, and how many poses feeding it gives,
+        bit for bit, without feeding it (nothing changes here). None unless that is cheap
+        to know: motion of one device within a free arcball / trackball drag (no pivot,
+        no constraint), no button change, no wheel, the cursor inside the sphere after
+        every reading (a rim crossing re-anchors the drag, which only feeding does).
+
+        Between re-anchors such a drag's pose is a function of where its cursor is, and
+        the cursor sums integer counts, so the newest pose is known from the counts
+        alone. A publisher can send it before feeding the batch, whose other poses it
+        supersedes (the daemon's direct path), and still have them all recorded."""
+        if not batch:
+            return None
+        r0 = batch[0]
+        if type(r0) is not _RM:
+            return None
+        device_id = r0.device_id
+        dev = self._devs.get(device_id)
+        if dev is None or dev.kind != "relative":
+            return None
+        d = dev.drag
+        if d is None or d is not self._m._drag:
+            return None
+        if getattr(dev.step, "__func__", None) is not Pipeline._step_free:
+            return None
+        buttons = dev.buttons
+        swap = dev.swap
+        nx = dev.nx
+        ny = dev.ny
+        ux = dev.ux
+        uy = dev.uy
+        sx = dev.sx
+        sy = dev.sy
+        r2 = d.r2
+        ox = oy = rho2 = 0.0
+        count = 0
+        last = r0
+        for r in batch:
+            # feed's hot path for each reading, or the answer is not known here
+            if type(r) is not _RM or r.device_id != device_id or r.buttons != buttons:
+                return None
+            if r.wheel:
+                return None
+            dx = r.dx
+            dy = r.dy
+            if not (dx or dy):
+                continue
+            if swap:
+                dx, dy = dy, dx
+            nx += dx
+            ny += dy
+            ox = ux + sx * nx
+            oy = uy + sy * ny
+            rho2 = ox * ox + oy * oy
+            if rho2 > r2:
+                return None
+            count += 1
+            last = r
+        if not count:
+            return None
+        rbt = _free_rbt(d, ox, oy, rho2)
+        return _pose(self._seq + count, last.t_ns, device_id, d.target, rbt), count
+
     def _relative(self, rd: RelativeMotion) -> list[Pose]:
         self._last_t = rd.t_ns
         dev = self._device(rd.device_id)
@@ -751,8 +814,8 @@ class Pipeline:
         return ox, oy
 
     def _step_free(self, dev: _Dev, d: _Drag, dx: int, dy: int) -> RigTForm:
-        # inlined _cursor + sphere mapping + arcball/trackball + composition:
-        # this is the path the 3 us budget is for
+        # inlined _cursor; the sphere mapping, arcball/trackball and composition are
+        # _free_rbt (shared with `newest`): this is the path the 3 us budget is for
         if dev.swap:
             dx, dy = dy, dx
         nx = dev.nx + dx
@@ -760,8 +823,7 @@ class Pipeline:
         ox = dev.ux + dev.sx * nx
         oy = dev.uy + dev.sy * ny
         rho2 = ox * ox + oy * oy
-        r2 = d.r2
-        if rho2 > r2:
+        if rho2 > d.r2:
             ox, oy = self._reanchor(dev, d, dev.ox, dev.oy, ox, oy)
             rho2 = ox * ox + oy * oy
         else:
@@ -769,49 +831,7 @@ class Pipeline:
             dev.ny = ny
         dev.ox = ox
         dev.oy = oy
-        # the anchor of a relative drag is always the centre, v1 = (0, 0, 1)
-        if d.hyper:
-            z = math.sqrt(r2 - rho2) if rho2 <= 0.5 * r2 else 0.5 * r2 / math.sqrt(rho2)
-            n = 1.0 / math.sqrt(rho2 + z * z)
-            vx = ox * n
-            vy = oy * n
-            vz = z * n
-        else:
-            k = d.inv_r
-            vx = ox * k
-            vy = oy * k
-            vz = math.sqrt(r2 - rho2) * k
-        if d.mode == "trackball":
-            # half-way vector h = normalize(v + z): M = [z . h, z x h]
-            hz = vz + 1.0
-            n = 1.0 / math.sqrt(vx * vx + vy * vy + hz * hz)
-            mw = hz * n
-            mx = -vy * n
-            my = vx * n
-        else:
-            mw = vz
-            mx = -vy
-            my = vx
-        m = d.m9
-        wx = m[0] * mx + m[1] * my
-        wy = m[3] * mx + m[4] * my
-        wz = m[6] * mx + m[7] * my
-        bw, bx, by, bz = d.b
-        rbt = _new(
-            RigTForm,
-            (
-                d.t0,
-                _new(
-                    Quat,
-                    (
-                        mw * bw - wx * bx - wy * by - wz * bz,
-                        mw * bx + bw * wx + wy * bz - wz * by,
-                        mw * by + bw * wy + wz * bx - wx * bz,
-                        mw * bz + bw * wz + wx * by - wy * bx,
-                    ),
-                ),
-            ),
-        )
+        rbt = _free_rbt(d, ox, oy, rho2)
         if d.target:
             self._m._objects[d.target - 1] = rbt
         else:
@@ -1482,6 +1502,55 @@ class Pipeline:
         if action == "redo":
             return self.redo()
         raise ValueError(f"action must be one of {', '.join(NAV_ACTIONS)}, got {action!r}")
+
+
+def _free_rbt(d: _Drag, ox: float, oy: float, rho2: float) -> RigTForm:
+    """The pose of a free relative drag whose cursor is at (ox, oy), rho2 = ox^2 + oy^2 <=
+    d.r2 (inside the sphere): the anchor of a relative drag is always the centre,
+    v1 = (0, 0, 1). Pure, so `Pipeline.newest` gets the bits `_step_free` gets."""
+    r2 = d.r2
+    if d.hyper:
+        z = math.sqrt(r2 - rho2) if rho2 <= 0.5 * r2 else 0.5 * r2 / math.sqrt(rho2)
+        n = 1.0 / math.sqrt(rho2 + z * z)
+        vx = ox * n
+        vy = oy * n
+        vz = z * n
+    else:
+        k = d.inv_r
+        vx = ox * k
+        vy = oy * k
+        vz = math.sqrt(r2 - rho2) * k
+    if d.mode == "trackball":
+        # half-way vector h = normalize(v + z): M = [z . h, z x h]
+        hz = vz + 1.0
+        n = 1.0 / math.sqrt(vx * vx + vy * vy + hz * hz)
+        mw = hz * n
+        mx = -vy * n
+        my = vx * n
+    else:
+        mw = vz
+        mx = -vy
+        my = vx
+    m = d.m9
+    wx = m[0] * mx + m[1] * my
+    wy = m[3] * mx + m[4] * my
+    wz = m[6] * mx + m[7] * my
+    bw, bx, by, bz = d.b
+    return _new(
+        RigTForm,
+        (
+            d.t0,
+            _new(
+                Quat,
+                (
+                    mw * bw - wx * bx - wy * by - wz * bz,
+                    mw * bx + bw * wx + wy * bz - wz * by,
+                    mw * by + bw * wy + wz * bx - wx * bz,
+                    mw * bz + bw * wz + wx * by - wy * bx,
+                ),
+            ),
+        ),
+    )
 
 
 def _prune(trk: list[tuple[int, RigTForm, float, float]], t_ns: int) -> None:

@@ -73,6 +73,9 @@ def tighten_timer_slack(ns: int = TIMER_SLACK_NS) -> bool:
         return False
 
 
+# os.sched_yield is POSIX; elsewhere the client just waits for the feeding.
+_yield: Callable[[], None] = getattr(os, "sched_yield", lambda: None)
+
 DAEMON_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
@@ -453,20 +456,38 @@ class Daemon:
 
     def _push_direct(self, batch: list[Reading]) -> bool:
         """The drain, in the device thread: feed, record, write each target's newest pose
-        to the clients. Not while the loop has batches queued (they go first, in order)
-        or when the batch carries a status (the loop announces those)."""
+        to the clients (before feeding, when `Pipeline.newest` knows it). Not while the
+        loop has batches queued (they go first, in order) or when the batch carries a
+        status (the loop announces those)."""
         with self._lock:
             if self._queue or self._wake_pending or not self._direct_ok():
                 return False
-            for r in batch:
-                if type(r) is DeviceStatus:
-                    return False
+            server = self.server
+            # The newest pose first, when the pipeline knows it without feeding (a drag's
+            # plain motion): the batch's older readings, whose poses it supersedes, are
+            # fed after it went out (at 8 kHz ~5 a batch, ~5 us each).
+            ahead = self._ahead(batch)
+            if ahead is None:
+                for r in batch:
+                    if type(r) is DeviceStatus:
+                        return False
+            else:  # (all of it motion: no status to leave to the loop)
+                try:
+                    server.publish_now([(ahead[0], ahead[1] - 1)])  # type: ignore[union-attr]
+                except Exception:
+                    log.exception("publishing poses failed")
+                # The write woke the client, likely onto this CPU (a socket write is a
+                # "sync" wakeup: the kernel expects the writer to sleep next). Let it
+                # read before the feeding below, not after.
+                _yield()
             self._process(batch)
             latest = self._latest
-            if latest and self.server is not None:
+            if ahead is not None and self._ahead_was_right(ahead):
+                latest.clear()
+            if latest and server is not None:
                 sup = self._superseded
                 try:
-                    self.server.publish_now([(p, sup.get(t, 0)) for t, p in latest.items()])
+                    server.publish_now([(p, sup.get(t, 0)) for t, p in latest.items()])
                 except Exception:  # as on the loop: logged, and the device reads on
                     log.exception("publishing poses failed")
             latest.clear()
@@ -481,6 +502,32 @@ class Daemon:
                     with contextlib.suppress(RuntimeError):
                         loop.call_soon_threadsafe(self._ask_tick)
             return True
+
+    def _ahead(self, batch: list[Reading]) -> tuple[Pose, int] | None:
+        """The batch's newest pose and its pose count, known before feeding (None: feed
+        first). Not for a stale device's batch: its "data again" goes out before poses."""
+        runner = self.runners.get(batch[0].device_id) if batch else None
+        if runner is None or runner.stats.stale:
+            return None
+        return self.pipeline.newest(batch)
+
+    def _ahead_was_right(self, ahead: tuple[Pose, int]) -> bool:
+        """Feeding gave the pose sent ahead, and nothing else to send. Otherwise (a bug in
+        `Pipeline.newest`) say so; what feeding gave goes out after it."""
+        pose, count = ahead
+        latest = self._latest
+        if (
+            len(latest) == 1
+            and latest.get(pose.target) == pose
+            and self._superseded.get(pose.target, 0) == count - 1
+        ):
+            return True
+        log.error(
+            "pose %d sent ahead of its batch is not what feeding the batch gave; "
+            "the fed poses follow",
+            pose.seq,
+        )
+        return False
 
     def _drain(self) -> None:
         with self._lock:
