@@ -1,0 +1,143 @@
+"""The direct path sends a batch's newest pose before feeding the batch (`Pipeline.newest`).
+
+What must not change, on the real daemon with the simulated trackball at 8 kHz (batches of
+~5 readings), with the newest pose sent first and, the same checks, as before (`newest`
+made to say no, so every pose goes out after feeding): the recording holds every pose,
+exactly the poses feeding the recorded readings again gives, bit for bit; the client gets
+one pose per batch, in order, each equal to the recorded pose of its seq, bit for bit.
+(Two live runs do not get the same readings: the simulator starts its script when the
+device opens and skips what it was late for, so each run is checked against its own.)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from trackballd.config import Config
+from trackballd.controller import Pipeline, Pose
+from trackballd.daemon.service import Daemon
+from trackballd.devices.formats.logfile import PoseRecord, iter_log
+from trackballd.devices.readings import DeviceStatus, RelativeMotion, Tick
+from trackballd.stream.client import PoseClient
+
+POSES = 1500
+# A circle fast enough that every 8 kHz reading moves (the built-in one's mostly do not).
+SCRIPT = """
+name = "fast"
+loop = true
+[[step]]
+type = "circle"
+radius = 3000
+turns = 1
+duration = 1.0
+"""
+
+
+@pytest.fixture
+def sock_dir():
+    with tempfile.TemporaryDirectory(prefix="tbd", dir="/tmp") as t:
+        yield Path(t)
+
+
+def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool) -> dict:
+    """One recorded run until a client has POSES poses: what the client got, what the
+    recording holds, and how many batches `newest` answered for."""
+    sock = str(d_path / f"{name}.sock")
+    rec = d_path / f"{name}.jsonl"
+    script = d_path / "fast.toml"
+    script.write_text(SCRIPT)
+    cfg = Config.model_validate(
+        {
+            "devices": [{"url": f"sim://script/{script}?rate=8000&seed=7", "id": "sim"}],
+            "daemon": {"socket": sock, "record": str(rec)},
+            "scene": {"sphere_radius": 1.0},
+        }
+    )
+    answered = [0, 0]  # batches asked, answered
+    orig = Pipeline.newest
+
+    def counted(self: Pipeline, batch: list) -> tuple[Pose, int] | None:
+        got = orig(self, batch) if ahead else None  # ahead=False: the path as before
+        answered[0] += 1
+        answered[1] += got is not None
+        return got
+
+    monkeypatch.setattr(Pipeline, "newest", counted)
+    d = Daemon(cfg)
+    got: list[Pose] = []
+
+    def client() -> None:
+        with PoseClient(sock, reconnect=False) as c:
+            while len(got) < POSES:
+                p = c.recv(10)
+                assert p is not None, f"only {len(got)} poses"
+                got.append(p)
+
+    async def main() -> None:
+        task = asyncio.create_task(d.run())
+        while d.server is None or not d.runners:
+            await asyncio.sleep(0.01)
+        try:
+            await asyncio.to_thread(client)
+        finally:
+            d.stop()
+            await task
+
+    asyncio.run(main())
+    monkeypatch.setattr(Pipeline, "newest", orig)
+    with open(rec) as f:
+        _, recs = iter_log(f, str(rec))
+        records = [r for _, r in recs]
+    return {"client": got, "records": records, "asked": answered[0], "answered": answered[1]}
+
+
+def _poses_of(records: list) -> list[tuple]:
+    return [
+        (r.seq, r.t_ns, r.device_id, r.target, r.t, r.q) for r in records if type(r) is PoseRecord
+    ]
+
+
+def _refed(records: list) -> list[tuple]:
+    """The recording's readings fed again, offline, through a fresh pipeline."""
+    cfg = Config.model_validate({"devices": [], "scene": {"sphere_radius": 1.0}})
+    pl = Pipeline(cfg.pipeline_config())
+    out = []
+    for r in records:
+        if isinstance(r, RelativeMotion | DeviceStatus | Tick):
+            out += [
+                (p.seq, p.t_ns, p.device_id, p.target, tuple(p.rbt.t), tuple(p.rbt.r))
+                for p in pl.feed(r)
+            ]
+    return out
+
+
+def test_newest_first_changes_no_pose(sock_dir, monkeypatch) -> None:
+    new = _session(sock_dir, "new", monkeypatch, ahead=True)
+    old = _session(sock_dir, "old", monkeypatch, ahead=False)
+    # the new path was taken for most batches; the old one never
+    assert new["answered"] > 0.8 * new["asked"] > 100
+    assert old["answered"] == 0
+    for run in (new, old):
+        rec = _poses_of(run["records"])
+        assert len(rec) > POSES
+        # every pose recorded, exactly what feeding the recorded readings gives
+        assert rec == _refed(run["records"])
+        # the client: in order, each its seq's recorded pose, bit for bit
+        by_seq = {p[0]: p for p in rec}
+        seqs = [p.seq for p in run["client"]]
+        assert seqs == sorted(set(seqs))
+        for p in run["client"]:
+            assert by_seq[p.seq] == (
+                p.seq,
+                p.t_ns,
+                p.device_id,
+                p.target,
+                tuple(p.rbt.t),
+                tuple(p.rbt.r),
+            )
+        # one pose per batch of ~5 readings: latest wins, not every pose
+        assert len(seqs) < 0.6 * (seqs[-1] - seqs[0])
