@@ -250,6 +250,74 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
     return out_rows
 
 
+def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
+    """The publish_now path (the daemon's direct one) again, stamped at each stage."""
+    from trackballd.stream import server as srv_mod
+
+    stamps: dict[int, list[int]] = {}  # seq -> [tick, publish_now in, write in, write out]
+    orig_write = srv_mod._Client.write_now
+    now = time.monotonic_ns
+
+    def write_now(self: srv_mod._Client) -> None:
+        seqs = [struct.unpack_from("<Q", f, 4)[0] for f in self.pending.values() if len(f) == 80]
+        t0 = now()
+        orig_write(self)
+        t1 = now()
+        for sq in seqs:
+            st = stamps.get(sq)
+            if st is not None and len(st) == 2:
+                st += [t0, t1]
+
+    srv_mod._Client.write_now = write_now  # type: ignore[method-assign]
+    path = os.path.join(d, f"insd{rate}.sock")
+    out = os.path.join(d, f"insd{rate}.npy")
+    loop = asyncio.new_event_loop()
+    server = PoseServer(unix_path=path)
+    t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
+    t.start()
+    try:
+        asyncio.run_coroutine_threadsafe(server.start(), loop).result(10)
+        proc = _spawn_client("server", path, out)
+        asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
+        ident = RigTForm()
+
+        def publish_now(batch: list[tuple[int, int]]) -> None:
+            a = now()
+            for seq, tick_ns in batch:
+                stamps[seq] = [tick_ns, a]
+            server.publish_now(
+                [(Pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
+            )
+
+        n = _produce(rate, publish_now, time.monotonic() + DURATION_S)
+        loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
+        proc.wait(30)
+        asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
+    finally:
+        srv_mod._Client.write_now = orig_write  # type: ignore[method-assign]
+        loop.call_soon_threadsafe(loop.stop)
+        t.join(10)
+        loop.close()
+    rows = _trim(np.load(out), n, rate)
+    full = [(r, stamps[int(r[0])]) for r in rows if len(stamps.get(int(r[0]), ())) == 4]
+    if not full:
+        return []
+    a = np.array([[*st, int(r[3]), int(r[2])] for r, st in full], dtype=np.int64)
+    stages = [
+        ("direct: tick -> publish_now called (the bench builds the Pose)", 0, 1),
+        ("direct: publish_now: lock, encode the frame, offer it to each client", 1, 2),
+        ("direct: write_now: checks + os.write (may include the client's wakeup)", 2, 3),
+        ("direct: os.write returned -> client's recv returned (kernel, client wakeup)", 3, 4),
+        ("direct: client: decode the frame, hand the pose out", 4, 5),
+        ("direct: total, tick -> pose in the client's hand", 0, 5),
+    ]
+    out_rows = []
+    for name, i, j in stages:
+        p50, p99 = _pcts(a[:, j] - a[:, i])
+        out_rows.append([f"{rate} Hz", name, f"{p50:.1f}", f"{p99:.1f}"])
+    return out_rows
+
+
 def _pcts(lat_ns: np.ndarray) -> tuple[float, float]:
     p50, p99 = np.percentile(lat_ns, [50, 99])
     return float(p50) / 1e3, float(p99) / 1e3
@@ -358,7 +426,11 @@ def run() -> str:
                     "",
                 ],
             ]
-        breakdown = [row for rate in RATES for row in _run_instrumented(rate, d)]
+        breakdown = [
+            row
+            for rate in RATES
+            for row in (*_run_instrumented(rate, d), *_run_instrumented_direct(rate, d))
+        ]
     lines.append(
         table(["rate", "path", "p50 us", "p99 us", "ratio p50 vs bare", "poses received"], out_rows)
     )

@@ -469,7 +469,8 @@ class PoseClient:
                     self._check_heartbeat()
                     continue
                 wait_for = min(wait_for, hb_left)
-            self._pump(wait_for)
+            if self._pump(wait_for) and self._queue and not self._errors:
+                return self._queue.popleft()  # the usual wakeup: a pose, straight out
 
     def __iter__(self) -> Iterator[Pose]:
         return self
