@@ -326,10 +326,15 @@ SWEEP_US = (0, 250, 500, 1000)
 def peers() -> list[tuple[str, str, dict[str, Any]]]:
     out: list[tuple[str, str, dict[str, Any]]] = [
         (
+            "simulated, read-stamped, fed first (TRACKBALLD_NEWEST_FIRST=0)",
+            "sim",
+            {"env_extra": {"TRACKBALLD_NEWEST_FIRST": "0"}},
+        ),
+        (
             "simulated, read-stamped, loop path (TRACKBALLD_DIRECT_PATH=0)",
             "sim",
             {"env_extra": {"TRACKBALLD_DIRECT_PATH": "0"}},
-        )
+        ),
     ]
     for us in SWEEP_US:
         if us != _default_coalesce_us():
@@ -367,15 +372,18 @@ def run() -> str:
                     f"{bare_cpu:.1f} %",
                     f"{dm['cpu'] / bare_cpu:.2f}x",
                     f"{dm['rss']:.0f} MB",
+                    f"{os.getloadavg()[0]:.1f}",
                 ]
             )
+    again = repeats()
     with tempfile.TemporaryDirectory() as d:
         stages = [row for rate in (1000, 8000) for row in breakdown(rate, DURATION_S, d)]
     return (
         "Device thread -> pipeline -> Unix socket -> PoseClient, real daemon "
         f"subprocess with its default configuration (coalescing window "
         f"{_default_coalesce_us()} us; the direct path: the device thread computes the "
-        "poses and writes them to the client itself, the event loop is not woken), "
+        "poses and writes them to the client itself, the event loop is not woken; a batch's "
+        "newest pose goes out before the batch is fed when `Pipeline.newest` knows it), "
         f"{DURATION_S:.0f} s per row after 1 s warm-up, "
         f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end. "
         "Latency = client receive time - reading timestamp. *Read-stamped*: the "
@@ -408,8 +416,25 @@ def run() -> str:
                 "bare CPU",
                 "CPU ratio",
                 "daemon RSS",
+                "load (1 min)",
             ],
             rows,
+        )
+        + "\n\n### Runs again\n\n"
+        f"The default configuration and its fed-first peer, read-stamped, {REPEATS} more runs "
+        f"each, alternating, {REPEAT_S:.0f} s a run, each beside its own bare relay run: "
+        "p50 ratio to the relay (p99 ratio), the daemon's CPU / the relay's, the load "
+        "average at the run's end; then the median over the runs.\n\n"
+        + table(
+            [
+                "input rate",
+                "path",
+                "runs: p50 ratio (p99 ratio), CPU ratio @ load",
+                "median p50 ratio",
+                "median p99 ratio",
+                "median CPU ratio",
+            ],
+            again,
         )
         + "\n\n### Breakdown\n\n"
         "Where one pose's time goes on the direct path, default configuration, the "
@@ -417,9 +442,54 @@ def run() -> str:
         "`bench/daemon_probe.py` (a `monotonic_ns` stamp as each stage begins and ends; "
         "the wrappers cost ~1 us each, so these rows are a breakdown, not the figures "
         "above). One row per pose the client received, joined to the batch that made it "
-        "by its `t_ns`. Per-stage medians do not add up to the total's median.\n\n"
+        "by its `t_ns`; the batches whose newest pose went out before they were fed, then "
+        "(*fed first*) those `Pipeline.newest` could not answer for (a button edge, a rim "
+        "crossing). After the write the device thread yields (`os.sched_yield`): the "
+        "write woke the client onto this CPU, and it reads before the feeding, which is "
+        "why the time after the write is longer than the feeding. Per-stage medians do "
+        "not add up to the total's median.\n\n"
         + table(["rate", "stage", "p50 us", "p99 us"], stages)
     )
+
+
+REPEATS = 3
+REPEAT_S = 4.0
+
+
+def repeats() -> list[list[str]]:
+    """The headline row and its fed-first peer, several runs each, alternating."""
+    paths = [
+        ("newest first (default)", {}),
+        ("fed first (TRACKBALLD_NEWEST_FIRST=0)", {"TRACKBALLD_NEWEST_FIRST": "0"}),
+    ]
+    out = []
+    for rate in (1000, 8000):
+        got: dict[str, list[tuple[float, float, float, float]]] = {p: [] for p, _ in paths}
+        for _ in range(REPEATS):
+            for name, env in paths:
+                bare, bare_cpu = bare_relay(rate, REPEAT_S)
+                dm = daemon_run(rate, REPEAT_S, "sim", env_extra=env)
+                got[name].append(
+                    (
+                        dm["p50"] / statistics.median(bare),
+                        dm["p99"] / _pct(bare, 99),
+                        dm["cpu"] / bare_cpu,
+                        os.getloadavg()[0],
+                    )
+                )
+        for name, _ in paths:
+            xs = got[name]
+            out.append(
+                [
+                    f"{rate} Hz",
+                    name,
+                    ", ".join(f"{a:.2f}x ({b:.2f}x), {c:.2f}x @ {ld:.1f}" for a, b, c, ld in xs),
+                    f"{statistics.median(x[0] for x in xs):.2f}x",
+                    f"{statistics.median(x[1] for x in xs):.2f}x",
+                    f"{statistics.median(x[2] for x in xs):.2f}x",
+                ]
+            )
+    return out
 
 
 def _default_coalesce_us() -> int:

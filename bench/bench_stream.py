@@ -304,8 +304,8 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
         return []
     a = np.array([[*st, int(r[3]), int(r[2])] for r, st in full], dtype=np.int64)
     stages = [
-        ("direct: tick -> publish_now called (the bench builds the Pose)", 0, 1),
-        ("direct: publish_now: lock, encode the frame, offer it to each client", 1, 2),
+        ("direct: tick -> the publisher called (the bench stamps the batch)", 0, 1),
+        ("direct: the bench builds the Pose; publish_now: lock, encode, offer", 1, 2),
         ("direct: write_now: checks + os.write (may include the client's wakeup)", 2, 3),
         ("direct: os.write returned -> client's recv returned (kernel, client wakeup)", 3, 4),
         ("direct: client: decode the frame, hand the pose out", 4, 5),

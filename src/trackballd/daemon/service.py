@@ -1,11 +1,14 @@
 """The asyncio service: devices -> pipeline -> publishers.
 
 Threads: one per device (hidapi and pyserial block), each running a
-`ReconnectingSource` and handing whole batches to the loop. The loop is the
-only place the `Pipeline` is touched, so poses are computed in one order,
-deterministically, whatever the devices' timing. Wakeups are coalesced: a
-device thread schedules at most one drain callback while one is pending, so
-8 kHz input costs far fewer than 8000 loop wakeups a second.
+`ReconnectingSource`. With the pose stream as the only output a device thread
+processes its own batches (the direct path: feed, record, write the newest pose
+to the clients, that pose first when the pipeline knows it before feeding);
+otherwise it hands whole batches to the loop. One lock around the `Pipeline`
+gives poses one total order, deterministically, whatever the devices' timing.
+Wakeups are coalesced: a device thread schedules at most one drain callback
+while one is pending, so 8 kHz input costs far fewer than 8000 loop wakeups a
+second.
 """
 
 from __future__ import annotations
@@ -189,6 +192,10 @@ class Daemon:
         # on, every batch goes through the loop (_push -> _drain). TRACKBALLD_DIRECT_PATH=0
         # turns it off (benchmarks compare the two; a way to bisect a problem).
         self.direct = os.environ.get("TRACKBALLD_DIRECT_PATH", "1") != "0"
+        # On the direct path a batch's newest pose goes out before the batch is fed, when
+        # the pipeline knows it (`Pipeline.newest`). TRACKBALLD_NEWEST_FIRST=0: after, as
+        # before (the benchmark's peer; the poses are the same either way).
+        self.newest_first = os.environ.get("TRACKBALLD_NEWEST_FIRST", "1") != "0"
         # Ticks: the pipeline's clock while something moves on its own (spin, snap, held puck)
         self._tick_handle: asyncio.TimerHandle | None = None
         self._state_key: tuple[Any, ...] | None = None
@@ -507,7 +514,7 @@ class Daemon:
         """The batch's newest pose and its pose count, known before feeding (None: feed
         first). Not for a stale device's batch: its "data again" goes out before poses."""
         runner = self.runners.get(batch[0].device_id) if batch else None
-        if runner is None or runner.stats.stale:
+        if runner is None or runner.stats.stale or not self.newest_first:
             return None
         return self.pipeline.newest(batch)
 
