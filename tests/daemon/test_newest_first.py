@@ -1,12 +1,12 @@
 """The direct path sends a batch's newest pose before feeding the batch (`Pipeline.newest`).
 
-What must not change, on the real daemon with the simulated trackball at 8 kHz (batches of
-~5 readings), with the newest pose sent first and, the same checks, as before (`newest`
-made to say no, so every pose goes out after feeding): the recording holds every pose,
-exactly the poses feeding the recorded readings again gives, bit for bit; the client gets
-one pose per batch, in order, each equal to the recorded pose of its seq, bit for bit.
-(Two live runs do not get the same readings: the simulator starts its script when the
-device opens and skips what it was late for, so each run is checked against its own.)
+What must not change, on the real daemon with the simulated trackball at 8 kHz (batches
+of ~5 readings), newest pose first and, the same checks, as before (`newest_first` off,
+as TRACKBALLD_NEWEST_FIRST=0 sets it): the recording holds every pose, exactly the poses
+feeding the recorded readings again gives, bit for bit; the client gets one pose per
+batch, in order, each equal to the recorded pose of its seq, bit for bit. (Two live runs
+do not get the same readings: the simulator starts its script when the device opens and
+skips what it was late for, so each run is checked against its own.)
 """
 
 from __future__ import annotations
@@ -61,13 +61,14 @@ def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool) -> dict:
     orig = Pipeline.newest
 
     def counted(self: Pipeline, batch: list) -> tuple[Pose, int] | None:
-        got = orig(self, batch) if ahead else None  # ahead=False: the path as before
+        got = orig(self, batch)
         answered[0] += 1
         answered[1] += got is not None
         return got
 
     monkeypatch.setattr(Pipeline, "newest", counted)
     d = Daemon(cfg)
+    d.newest_first = ahead  # False: as TRACKBALLD_NEWEST_FIRST=0, the path as before
     got: list[Pose] = []
 
     def client() -> None:
