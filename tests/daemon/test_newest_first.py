@@ -43,7 +43,7 @@ def sock_dir():
         yield Path(t)
 
 
-def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool) -> dict:
+def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool, skew: int = 0) -> dict:
     """One recorded run until a client has POSES poses: what the client got, what the
     recording holds, and how many batches `newest` answered for."""
     sock = str(d_path / f"{name}.sock")
@@ -62,6 +62,9 @@ def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool) -> dict:
 
     def counted(self: Pipeline, batch: list) -> tuple[Pose, int] | None:
         got = orig(self, batch)
+        if got is not None and skew:  # a wrong answer, as a bug in `newest` would give
+            p = got[0]
+            got = (Pose(p.seq, p.t_ns + skew, p.device_id, p.target, p.rbt), got[1])
         answered[0] += 1
         answered[1] += got is not None
         return got
@@ -142,3 +145,23 @@ def test_newest_first_changes_no_pose(sock_dir, monkeypatch) -> None:
             )
         # one pose per batch of ~5 readings: latest wins, not every pose
         assert len(seqs) < 0.6 * (seqs[-1] - seqs[0])
+
+
+def test_a_wrong_pose_sent_ahead_is_said_and_followed_by_the_fed_one(
+    sock_dir, monkeypatch, caplog
+) -> None:
+    run = _session(sock_dir, "skew", monkeypatch, ahead=True, skew=1)
+    assert run["answered"] > 100
+    assert "sent ahead of its batch is not what feeding the batch gave" in caplog.text
+    by_seq = {p[0]: p for p in _poses_of(run["records"])}
+    got = [
+        (p.seq, p.t_ns, p.device_id, p.target, tuple(p.rbt.t), tuple(p.rbt.r))
+        for p in run["client"]
+    ]
+    wrong = [p for p in got if p != by_seq[p[0]]]
+    assert wrong and all(p[1] == by_seq[p[0]][1] + 1 for p in wrong)
+    # each wrong one is followed by its seq's recorded pose, and nothing is out of order
+    for i, p in enumerate(got[:-1]):
+        if p in wrong:
+            assert got[i + 1] == by_seq[p[0]]
+    assert [p[0] for p in got] == sorted(p[0] for p in got)
