@@ -371,6 +371,30 @@ def test_client_decoder_rejects_what_servers_must_not_send() -> None:
         P.ClientConnection().receive_data(b"HTTP/1.1 200 OK\r\n")
 
 
+def test_client_decoder_frame_by_frame_equals_whole() -> None:
+    """One read a frame (the usual case: a lone POSE frame has its own quick path)."""
+    data = _server_stream(20)
+    whole = P.ClientConnection().receive_data(data)
+    c = P.ClientConnection()
+    got, pos = [], 0
+    while pos < len(data):
+        _, _, length = P.HEADER.unpack_from(data, pos)
+        got += c.receive_data(memoryview(data)[pos : pos + P.HEADER_SIZE + length])
+        pos += P.HEADER_SIZE + length
+    assert got == whole
+    # a lone frame that is not a good POSE says why, as it does inside a longer read
+    c = P.ClientConnection()
+    c.receive_data(P.encode_welcome(1, 0, 0) + P.encode_device(0, "d"))
+    with pytest.raises(ProtocolError, match="never announced"):
+        c.receive_data(P.encode_pose(1, 0, 9, 0, (0, 0, 0), (1, 0, 0, 0)))
+    bad = bytearray(P.encode_pose(1, 0, 0, 0, (0, 0, 0), (1, 0, 0, 0)))
+    bad[0] ^= 0xFF
+    c = P.ClientConnection()
+    c.receive_data(P.encode_welcome(1, 0, 0) + P.encode_device(0, "d"))
+    with pytest.raises(ProtocolError, match="sync"):
+        c.receive_data(bytes(bad))
+
+
 def test_client_skips_unknown_server_types() -> None:
     c = P.ClientConnection()
     evs = c.receive_data(P.encode_welcome(1, 0, 0) + frame(0x30, b"future") + P.encode_ack(1, 0x82))

@@ -802,6 +802,16 @@ class ClientConnection:
     def receive_data(self, data: bytes | bytearray | memoryview) -> list[ClientEvent]:
         """Events for `data` (and what earlier calls held back); copies what it keeps."""
         buf = self._buf
+        if not buf and len(data) == POSE_FRAME_SIZE and data[1] == _POSE_TYPE and self.opened:
+            # The stream's usual read: one whole POSE frame (anything odd about it is left
+            # to the loop below, which says what).
+            sync, _, length, seq, t_ns, dev, target, tx, ty, tz, w, x, y, z = _unpack_pose_frame(
+                data, 0
+            )
+            name = self.devices.get(dev)
+            if sync == SYNC and length == _POSE_LEN and name is not None:
+                rbt = _new(RigTForm, ((tx, ty, tz), _new(Quat, (w, x, y, z))))
+                return [new_pose(seq, t_ns, name, target, rbt)]
         # Parse `data` in place when nothing is held back (the usual case: whole frames
         # per read); only a torn frame's head is copied, to wait for its tail.
         if buf:
