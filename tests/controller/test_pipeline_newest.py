@@ -161,3 +161,44 @@ def test_a_rim_crossing_inside_the_batch_is_declined():
     batch = [_press(step, 0, t=2_000), _press(step, 0, t=3_000)]  # the second one leaves
     assert pl.newest(batch[:1]) is not None
     assert pl.newest(batch) is None
+
+
+def run_advancing(cfg: PipelineConfig, readings: list, sizes: list[int]) -> int:
+    """Twin pipelines: one feeds every batch, the other lets `newest(advance=True)` take
+    each batch it can and feeds the rest. Every answer must be the fed batch's last pose
+    and count, every fed batch the same poses, and both end in the same state."""
+    fed_pl, adv_pl = Pipeline(cfg), Pipeline(cfg)
+    advanced = i = k = 0
+    while i < len(readings):
+        batch = readings[i : i + sizes[k % len(sizes)]]
+        i += len(batch)
+        k += 1
+        fed = [p for r in batch for p in fed_pl.feed(r)]
+        got = adv_pl.newest(batch, advance=True)
+        if got is None:
+            assert [p for r in batch for p in adv_pl.feed(r)] == fed
+        else:
+            advanced += 1
+            assert got == (fed[-1], len(fed))
+    assert adv_pl.poses() == fed_pl.poses()
+    assert adv_pl.state_key() == fed_pl.state_key()
+    return advanced
+
+
+@pytest.mark.parametrize("name", ANSWERS)
+@pytest.mark.parametrize("sizes", [[1], [5], [3, 8, 1, 13]])
+def test_advance_leaves_the_pipeline_where_feeding_does(name, sizes):
+    cfg = CONFIGS[name]
+    rb = drags(6000, seed=sum(map(ord, name)) + 1, speed=2.0, wheel_every=499, buttons=(1, 2))
+    readings = [rb.reading(i) for i in range(len(rb))]
+    assert run_advancing(cfg, readings, sizes) > 100
+
+
+def test_advance_declines_a_drag_that_samples_its_release_velocity():
+    """With inertia every rotation pose is a velocity sample: only feeding makes them."""
+    cfg = replace(CONFIGS["arcball"], inertia=True)
+    rb = drags(3000, seed=2, speed=1.0)
+    readings = [rb.reading(i) for i in range(len(rb))]
+    assert run_advancing(cfg, readings, [5]) == 0
+    answered, _, _ = run_asking(cfg, readings, [5])  # without advance it still answers
+    assert answered > 100

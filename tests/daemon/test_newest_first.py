@@ -43,9 +43,12 @@ def sock_dir():
         yield Path(t)
 
 
-def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool, skew: int = 0) -> dict:
-    """One recorded run until a client has POSES poses: what the client got, what the
-    recording holds, and how many batches `newest` answered for."""
+def _session(
+    d_path: Path, name: str, monkeypatch, *, ahead: bool, skew: int = 0, record: bool = True
+) -> dict:
+    """One run until a client has POSES poses: what the client got, what the recording
+    holds (without one: every reading the device thread handed on, in order), and how
+    many times `newest` was asked and answered (with `advance`: fed the batch)."""
     sock = str(d_path / f"{name}.sock")
     rec = d_path / f"{name}.jsonl"
     script = d_path / "fast.toml"
@@ -53,15 +56,15 @@ def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool, skew: int = 0
     cfg = Config.model_validate(
         {
             "devices": [{"url": f"sim://script/{script}?rate=8000&seed=7", "id": "sim"}],
-            "daemon": {"socket": sock, "record": str(rec)},
+            "daemon": {"socket": sock, **({"record": str(rec)} if record else {})},
             "scene": {"sphere_radius": 1.0},
         }
     )
     answered = [0, 0]  # batches asked, answered
     orig = Pipeline.newest
 
-    def counted(self: Pipeline, batch: list) -> tuple[Pose, int] | None:
-        got = orig(self, batch)
+    def counted(self: Pipeline, batch: list, *, advance: bool = False) -> tuple[Pose, int] | None:
+        got = orig(self, batch, advance=advance)
         if got is not None and skew:  # a wrong answer, as a bug in `newest` would give
             p = got[0]
             got = (Pose(p.seq, p.t_ns + skew, p.device_id, p.target, p.rbt), got[1])
@@ -70,6 +73,14 @@ def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool, skew: int = 0
         return got
 
     monkeypatch.setattr(Pipeline, "newest", counted)
+    handed: list = []  # every batch the device thread handed on, in order
+    orig_push = Daemon._push
+
+    def push(self: Daemon, batch: list) -> None:
+        handed.extend(batch)
+        orig_push(self, batch)
+
+    monkeypatch.setattr(Daemon, "_push", push)
     d = Daemon(cfg)
     d.newest_first = ahead  # False: as TRACKBALLD_NEWEST_FIRST=0, the path as before
     got: list[Pose] = []
@@ -93,9 +104,12 @@ def _session(d_path: Path, name: str, monkeypatch, *, ahead: bool, skew: int = 0
 
     asyncio.run(main())
     monkeypatch.setattr(Pipeline, "newest", orig)
-    with open(rec) as f:
-        _, recs = iter_log(f, str(rec))
-        records = [r for _, r in recs]
+    monkeypatch.setattr(Daemon, "_push", orig_push)
+    records = handed
+    if record:
+        with open(rec) as f:
+            _, recs = iter_log(f, str(rec))
+            records = [r for _, r in recs]
     return {"client": got, "records": records, "asked": answered[0], "answered": answered[1]}
 
 
@@ -165,3 +179,22 @@ def test_a_wrong_pose_sent_ahead_is_said_and_followed_by_the_fed_one(
         if p in wrong:
             assert got[i + 1] == by_seq[p[0]]
     assert [p[0] for p in got] == sorted(p[0] for p in got)
+
+
+def test_without_a_recording_the_older_poses_are_not_made_and_nothing_changes(
+    sock_dir, monkeypatch
+) -> None:
+    """No recorder, no inertia: `newest(advance=True)` feeds the batch without making
+    the poses it supersedes. The client's poses are still each its seq's pose from
+    feeding every reading the device thread handed on, offline, one by one (a pipeline
+    left anywhere else by the skip would make every later pose differ)."""
+    run = _session(sock_dir, "norec", monkeypatch, ahead=True, record=False)
+    assert run["answered"] > 0.8 * run["asked"] > 100
+    fed = {p[0]: p for p in _refed(run["records"])}
+    got = [
+        (p.seq, p.t_ns, p.device_id, p.target, tuple(p.rbt.t), tuple(p.rbt.r))
+        for p in run["client"]
+    ]
+    assert len(got) == POSES and [p[0] for p in got] == sorted({p[0] for p in got})
+    assert all(fed[p[0]] == p for p in got)
+    assert len(got) < 0.6 * (got[-1][0] - got[0][0])  # one a batch: the rest superseded

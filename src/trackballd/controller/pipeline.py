@@ -700,7 +700,7 @@ class Pipeline:
             f"Contacts, DeviceStatus, Tick), got {type(reading).__name__}"
         )
 
-    def newest(self, batch: Sequence[Reading]) -> tuple[Pose, int] | None:
+    def newest(self, batch: Sequence[Reading], *, advance: bool = False) -> tuple[Pose, int] | None:
         """The last pose feeding `batch` would give, and how many poses feeding it gives,
         bit for bit, without feeding it (nothing changes here). None unless that is cheap
         to know: motion of one device within a free arcball / trackball drag (no pivot,
@@ -710,7 +710,12 @@ class Pipeline:
         Between re-anchors such a drag's pose is a function of where its cursor is, and
         the cursor sums integer counts, so the newest pose is known from the counts
         alone. A publisher can send it before feeding the batch, whose other poses it
-        supersedes (the daemon's direct path), and still have them all recorded."""
+        supersedes (the daemon's direct path), and still have them all recorded.
+
+        With `advance` it also leaves the pipeline where feeding the batch would (cursor,
+        pose, seq and time, bit for bit) without making the other poses, when nothing
+        else would read them: the drag samples no release velocity (inertia off). It
+        answers only if it did so (None: nothing changed; ask without, then feed)."""
         if not batch:
             return None
         r0 = batch[0]
@@ -758,10 +763,22 @@ class Pipeline:
                 return None
             count += 1
             last = r
-        if not count:
+        if not count or (advance and d.trk is not None):
             return None
         rbt = _free_rbt(d, ox, oy, rho2)
-        return _pose(self._seq + count, last.t_ns, device_id, d.target, rbt), count
+        seq = self._seq + count
+        if advance:  # what feeding the batch's readings one by one leaves behind
+            self._last_t = batch[-1].t_ns
+            dev.nx = nx
+            dev.ny = ny
+            dev.ox = ox
+            dev.oy = oy
+            if d.target:
+                self._m._objects[d.target - 1] = rbt
+            else:
+                self._m._eye = rbt
+            self._seq = seq
+        return _pose(seq, last.t_ns, device_id, d.target, rbt), count
 
     def _relative(self, rd: RelativeMotion) -> list[Pose]:
         self._last_t = rd.t_ns

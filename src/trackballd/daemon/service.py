@@ -472,8 +472,17 @@ class Daemon:
             server = self.server
             # The newest pose first, when the pipeline knows it without feeding (a drag's
             # plain motion): the batch's older readings, whose poses it supersedes, are
-            # fed after it went out (at 8 kHz ~5 a batch, ~5 us each).
-            ahead = self._ahead(batch)
+            # fed after it went out (at 8 kHz ~5 a batch, ~5 us each), or, when nothing
+            # would read their poses (no recording, no inertia), not made at all.
+            ahead = None
+            advanced = False
+            if self._may_go_ahead(batch):
+                pl = self.pipeline
+                if self.recorder is None:
+                    ahead = pl.newest(batch, advance=True)
+                    advanced = ahead is not None
+                if ahead is None:
+                    ahead = pl.newest(batch)
             if ahead is None:
                 for r in batch:
                     if type(r) is DeviceStatus:
@@ -487,9 +496,12 @@ class Daemon:
                 # "sync" wakeup: the kernel expects the writer to sleep next). Let it
                 # read before the feeding below, not after.
                 _yield()
-            self._process(batch)
+            if advanced:
+                self._count(batch)  # fed already: what _process counts of a batch
+            else:
+                self._process(batch)
             latest = self._latest
-            if ahead is not None and self._ahead_was_right(ahead):
+            if ahead is not None and not advanced and self._ahead_was_right(ahead):
                 latest.clear()
             if latest and server is not None:
                 sup = self._superseded
@@ -510,13 +522,11 @@ class Daemon:
                         loop.call_soon_threadsafe(self._ask_tick)
             return True
 
-    def _ahead(self, batch: list[Reading]) -> tuple[Pose, int] | None:
-        """The batch's newest pose and its pose count, known before feeding (None: feed
-        first). Not for a stale device's batch: its "data again" goes out before poses."""
+    def _may_go_ahead(self, batch: list[Reading]) -> bool:
+        """Whether the batch's newest pose may go out before the batch is fed. Not a stale
+        device's batch: its "data again" goes out before its poses."""
         runner = self.runners.get(batch[0].device_id) if batch else None
-        if runner is None or runner.stats.stale or not self.newest_first:
-            return None
-        return self.pipeline.newest(batch)
+        return runner is not None and not runner.stats.stale and self.newest_first
 
     def _ahead_was_right(self, ahead: tuple[Pose, int]) -> bool:
         """Feeding gave the pose sent ahead, and nothing else to send. Otherwise (a bug in
@@ -599,15 +609,11 @@ class Daemon:
             self._tick_asked = False
             self._schedule_tick()
 
-    def _process(self, batch: list[Reading]) -> None:
-        if not batch:
-            return
-        pipeline = self.pipeline
-        server = self.server
-        spnav = self.spnav
-        latest = self._latest
-        # A batch comes from one device thread: its bookkeeping is done once per batch.
+    def _count(self, batch: list[Reading]) -> _Runner | None:
+        """A batch's bookkeeping, once per batch (one device thread made it): readings,
+        the time of the last, idle or not; "data again" if the device was stale."""
         runner = self.runners.get(batch[0].device_id)
+        server = self.server
         if runner is not None:
             st = runner.stats
             st.readings += len(batch)
@@ -629,6 +635,16 @@ class Daemon:
                     self.web.publish_status(
                         runner.entry.device_id, Status.CONNECTED.value, "data again"
                     )
+        return runner
+
+    def _process(self, batch: list[Reading]) -> None:
+        if not batch:
+            return
+        runner = self._count(batch)
+        pipeline = self.pipeline
+        server = self.server
+        spnav = self.spnav
+        latest = self._latest
         feed = pipeline.feed
         superseded = self._superseded
         for r in batch:
