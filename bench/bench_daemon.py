@@ -518,8 +518,8 @@ STAGES = [
      "write_out", "client_rx"),
     ("client: decode, the pose in the caller's hand (PoseClient)", "client_rx", "client_out"),
     ("total, reading stamped -> pose in the client's hand", "reading_t_ns", "client_out"),
-    ("after the write (off the path): `_process`, feed + bookkeeping, every reading",
-     "process_in", "process_out"),
+    ("after the write (off the path): `_process`, feed + bookkeeping, every reading "
+     "(when recording or inertia need the poses)", "process_in", "process_out"),
     ("  the same, per reading", "process_in", "process_out"),
     ("after the write (off the path): all of it (feed, state, recorder, ticks)",
      "write_out", "push_out"),
@@ -543,14 +543,15 @@ def breakdown(rate_hz: int, duration_s: float, d: str) -> list[list[str]]:
     dm = daemon_run(rate_hz, duration_s, "sim", probe=out)
     stamps = np.load(out)
     col = {c: i for i, c in enumerate((*COLUMNS, "client_rx", "client_out"))}
-    timed = [c for c in COLUMNS if c not in ("readings", "ahead")]
+    timed = [c for c in COLUMNS if c not in ("readings", "ahead", "advanced")]
+    optional = ("newest_in", "newest_out", "process_in", "process_out")
     by_t = {int(r[0]): r for r in stamps}
     joined = []
     for t_ns, rx, t_out in dm["client_rows"]:
         r = by_t.get(t_ns)
         if r is None or r[col["readings"]] <= 0:
             continue
-        if all(r[col[c]] for c in timed if c not in ("newest_in", "newest_out")):
+        if all(r[col[c]] for c in timed if c not in optional):
             joined.append([*r, rx, t_out])
     rows: list[list[str]] = []
     if not joined:
@@ -563,9 +564,12 @@ def breakdown(rate_hz: int, duration_s: float, d: str) -> list[list[str]]:
             continue
         n = sel[:, col["readings"]]
         for name, i, j in stages:
-            xs = (sel[:, col[j]] - sel[:, col[i]]) / 1e3
+            has = (sel[:, col[i]] > 0) & (sel[:, col[j]] > 0)  # fed, or not (advanced)
+            if not has.any():
+                continue
+            xs = (sel[has, col[j]] - sel[has, col[i]]) / 1e3
             if name.strip().startswith("the same, per reading"):
-                xs = xs / n
+                xs = xs / n[has]
             p50, p99 = np.percentile(xs, [50, 99])
             rows.append([f"{rate_hz} Hz", tag + name, f"{p50:.1f}", f"{p99:.1f}"])
     n = a[:, col["readings"]]
@@ -578,12 +582,12 @@ def breakdown(rate_hz: int, duration_s: float, d: str) -> list[list[str]]:
             "",
         ]
     )
-    return rows
-    a = np.array(joined, dtype=np.int64)
-    n = a[:, 10]
-    for name, i, j in STAGES:
-        xs = ((a[:, 5] - a[:, 4]) / n if i < 0 else a[:, j] - a[:, i]) / 1e3
-        p50, p99 = np.percentile(xs, [50, 99])
-        rows.append([f"{rate_hz} Hz", name, f"{p50:.1f}", f"{p99:.1f}"])
-    rows.append([f"{rate_hz} Hz", "readings per batch (median)", f"{np.median(n):.0f}", ""])
+    rows.append(
+        [
+            f"{rate_hz} Hz",
+            "batches fed without making their superseded poses (`newest(advance=True)`)",
+            f"{a[:, col['advanced']].sum() / len(a) * 100:.0f} %",
+            "",
+        ]
+    )
     return rows

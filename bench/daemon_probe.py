@@ -35,6 +35,7 @@ COLUMNS = (
     "push_out",  # _push_direct returned (state, recorder flush, tick check)
     "readings",  # how many readings the batch had
     "ahead",  # 1: the newest pose went out before the batch was fed (Pipeline.newest)
+    "advanced",  # 1: and the batch was fed without its superseded poses (advance=True)
 )
 
 
@@ -84,13 +85,14 @@ def main(out: str, argv: list[str]) -> None:
     base.ReconnectingSource._read_coalesced = coalesced  # type: ignore[method-assign]
     orig_newest = pipeline.Pipeline.newest
 
-    def newest(self: pipeline.Pipeline, batch: list[object]) -> object:
+    def newest(self: pipeline.Pipeline, batch: list[object], *, advance: bool = False) -> object:
         if threading.get_ident() != tid[0]:
-            return orig_newest(self, batch)  # type: ignore[arg-type]
-        cur["newest_in"] = now()
-        r = orig_newest(self, batch)  # type: ignore[arg-type]
+            return orig_newest(self, batch, advance=advance)  # type: ignore[arg-type]
+        cur.setdefault("newest_in", now())  # a second call (advance declined): both
+        r = orig_newest(self, batch, advance=advance)  # type: ignore[arg-type]
         cur["newest_out"] = now()
         cur["ahead"] = int(r is not None)
+        cur["advanced"] = int(advance and r is not None)
         return r
 
     pipeline.Pipeline.newest = newest  # type: ignore[method-assign]
@@ -105,7 +107,7 @@ def main(out: str, argv: list[str]) -> None:
         cur["push_in"] = now()
         ok = orig_push(self, batch)  # type: ignore[arg-type]
         t = now()
-        if ok and batch and len(cur) >= 10:
+        if ok and batch and "write_out" in cur:
             cur["push_out"] = t
             cur["reading_t_ns"] = batch[-1].t_ns  # type: ignore[attr-defined]
             cur["readings"] = len(batch)
