@@ -351,3 +351,26 @@ def test_goes_away_sees_a_node_unlinked_while_it_waits(tmp_path) -> None:
     finally:
         os.close(fd)
     assert B._goes_away(None, within=5.0) is False
+
+
+def test_the_fd_of_a_node_unlinked_after_its_open_is_still_found(tmp_path) -> None:
+    """`_fds_on` finds the fd hidapi opened by its /proc link; when the device goes
+    between the open and that look, devtmpfs has unlinked the node and the link reads
+    "PATH (deleted)" (the kernel tier's hotplug burst caught the fd lost so, and with it
+    the means to tell an unplug from an unreadable descriptor)."""
+    import os
+
+    from trackballd.devices.hid import backend as B
+
+    node = tmp_path / "hidraw9"
+    node.write_bytes(b"")
+    before = B._fds_on(str(node))
+    fd = os.open(node, os.O_RDONLY)
+    try:
+        node.unlink()
+        after = B._fds_on(str(node))
+        assert before is not None and after is not None
+        assert after - before == {fd}
+        assert B._goes_away(fd, within=0.0) is True
+    finally:
+        os.close(fd)

@@ -562,10 +562,13 @@ def _fds_on(path: str) -> set[int] | None:
         return None
     try:
         real = os.path.realpath(path)
+        # a node unlinked since it was opened (its device is going) reads "... (deleted)";
+        # that fd is the one to ask whether the device has gone
+        names = (real, real + " (deleted)")
         out = set()
         for name in os.listdir("/proc/self/fd"):
             with contextlib.suppress(OSError):
-                if os.readlink(f"/proc/self/fd/{name}") == real:
+                if os.readlink(f"/proc/self/fd/{name}") in names:
                     out.add(int(name))
         return out
     except OSError:
