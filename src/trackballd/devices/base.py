@@ -346,10 +346,12 @@ class ReconnectingSource:
                 log.error("%s: %s", self.device_id, e)
                 yield [self._status(Status.LOST, f"unsupported: {e}")]
                 return
-            except DeviceError as e:
+            except (DeviceError, OSError) as e:
+                # An OSError out of an open is the device's I/O failing (sysfs or a node
+                # going in the middle of an unplug), not a bug to end the reader thread on.
                 failures += 1
                 delay = self.backoff.next_delay()
-                reason = str(e)
+                reason = str(e) if isinstance(e, DeviceError) else f"{type(e).__name__}: {e}"
                 w = self.watcher
                 if w is not None:
                     if not ever_connected and not waiting_said:

@@ -90,3 +90,38 @@ def test_the_backoff_starts_again_only_after_the_device_stayed_up():
     sleeps = _lost_cycles(FakeClock(), [0.0, 0.0, 0.0, STABLE_S + 1, 0.0, 0.0])
     # three quick failures back off; the long session resets; then from the start again
     assert sleeps == [0.05, 0.1, 0.2, 0.05]
+
+
+class VanishingSysfs:
+    """A device whose open reads sysfs as the node goes: the first opens fail with the
+    OSError the filesystem gives (the kernel tier's hotplug burst crashed the evdev
+    reader thread on a `device/driver` link gone between its check and its readlink)."""
+
+    def __init__(self, fails: list[int]) -> None:
+        self.fails = fails
+        self.info = B.DeviceInfo("v", "vanishing", "relative")
+
+    def open(self) -> None:
+        if self.fails:
+            self.fails.pop()
+            raise FileNotFoundError(2, "No such file or directory", "/sys/class/input/event1")
+
+    def read(self, timeout_s: float) -> list:
+        return []
+
+    def close(self) -> None:
+        pass
+
+
+def test_an_oserror_out_of_an_open_is_a_failed_open_to_retry_not_a_crash(caplog):
+    fails = [1, 1]
+    src = ReconnectingSource(lambda: VanishingSysfs(fails), "v", clock=FakeClock())
+    statuses = []
+    with caplog.at_level(logging.INFO, logger="trackballd.devices.base"):
+        for batch in src.readings():
+            statuses += [r.status for r in batch if isinstance(r, DeviceStatus)]
+            if Status.CONNECTED in statuses:
+                src.stop()
+    assert statuses[-1] is Status.CONNECTED and not fails
+    said = [r.getMessage() for r in caplog.records]
+    assert any("cannot open (FileNotFoundError: [Errno 2]" in m for m in said), said

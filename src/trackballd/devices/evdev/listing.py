@@ -161,10 +161,10 @@ def node_from_sysfs(
     except ValueError:
         props = frozenset()
     caps = Capabilities(_read(dev / "name"), bus, vid, pid, version, codes, {}, props)
-    driver = ""
-    drv = dev / "device" / "driver"
-    if drv.is_symlink():
-        driver = os.path.basename(os.readlink(drv))
+    try:
+        driver = os.path.basename(os.readlink(dev / "device" / "driver"))
+    except OSError:  # no driver bound, or the device went while we read it
+        driver = ""
     m = _EVENT.match(event)
     minor = 64 + int(m.group(1)) if m else -1
     return EvdevNode(
