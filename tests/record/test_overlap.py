@@ -78,7 +78,7 @@ def _replay(path, cfg, *, overlap: bool, engine: str = "auto", max_run: int = 1 
     return sink.columns, st
 
 
-MODES = [True, "thread"]
+MODES = [True, "thread", "process"]
 
 
 @pytest.mark.parametrize("mode", MODES)

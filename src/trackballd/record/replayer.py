@@ -67,6 +67,7 @@ from ..devices.formats.logfile import (
 from ..devices.formats.replay import Pacer, Recording
 from ..devices.readings import RelativeMotion
 from ..errors import LogFormatError, RecordingError, TrackballdError
+from .forked import ForkedSegments, PoseCount
 from .recorder import apply_control
 
 log = logging.getLogger(__name__)
@@ -124,6 +125,27 @@ def _overlapped(gen: Iterator[T]) -> Generator[T, None, None]:
     finally:
         stop.set()
         th.join()
+
+
+FORK_MIN_BYTES = 4 << 20  # a log this big (~20 min at 1 kHz) parses in a child by default
+
+
+def _fork_pays(rec: Recording) -> bool:
+    """Whether `overlap="auto"` forks the parser: a big enough log, a second core for
+    this process, and no other thread (a forked child gets only the forking thread,
+    and any lock another one held stays held)."""
+    if not hasattr(os, "fork") or threading.active_count() > 1:
+        return False
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    if cores < 2:
+        return False
+    try:
+        return os.path.getsize(rec.path) >= FORK_MIN_BYTES
+    except (OSError, TypeError, ValueError):
+        return False
 
 
 def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: str) -> bool:
@@ -651,32 +673,54 @@ class Replayer:
         if (r := rows()) is not None:
             yield _ROWS, run_dev, r
 
+    def _overlap(self, overlap: bool | str) -> str:
+        """The parser's place: "" (this thread), "thread" or "process" (see run_offline)."""
+        if overlap not in (False, True, "thread", "process", "auto"):
+            raise ValueError(
+                f"overlap must be True, False, 'thread', 'process' or 'auto', got {overlap!r}"
+            )
+        if overlap == "auto":
+            return "process" if _fork_pays(self.recording) else ""
+        if overlap == "process" and not hasattr(os, "fork"):
+            return ""
+        return "thread" if overlap is True else overlap or ""
+
     def run_offline(
         self,
         sink: PoseSink,
         *,
         should_stop: Callable[[], bool] = lambda: False,
-        overlap: bool | str = False,
+        overlap: bool | str = "auto",
     ) -> ReplayStats:
         """Every record as fast as possible; poses to `sink` (closed by the caller).
         `should_stop` is asked after every run and every 256 other records (Ctrl-C ends
         the replay early).
 
-        `overlap` (True or "thread"): parse in a second thread while this one feeds the
-        pipeline and the sink. zlib and numpy release the GIL but the parser's per-line
-        Python does not: an hour took 1.1-1.3x the wall time of one thread, with or
-        without a free second core (bench/results/replay.md), so it is off by default.
-        The pipeline sees the same segments in the same order either way: the poses are
-        bit for bit those of `overlap=False`."""
+        `overlap`: where the parser runs. False: in this thread. "process": in a forked
+        child (`forked.py`), on another core, while this thread feeds the pipeline and
+        the sink. True or "thread": in a second thread; zlib and numpy release the GIL but
+        the parser's per-line Python does not, so it took 1.1-1.6x the wall time of one
+        thread (bench/results/replay.md). "auto" (the default): "process" for a log of
+        `FORK_MIN_BYTES` or more when the process has a second core and no other thread
+        (forking with threads can copy a lock held), else False. The pipeline sees the
+        same segments in the same order either way: the poses are bit for bit those of
+        `overlap=False`, and errors and read stats come at the same place."""
         st = self.stats
         t0 = time.perf_counter()
         rec = self.recording
         progress = self.progress
-        if overlap not in (False, True, "thread"):
-            raise ValueError(f"overlap must be True, False or 'thread', got {overlap!r}")
-        segments: Iterator[tuple[str, Any, Any]] = self._segments(should_stop)
-        if overlap:
-            segments = _overlapped(segments)
+        mode = self._overlap(overlap)
+        fraction = rec.fraction
+        segments: Iterator[tuple[str, Any, Any]]
+        if mode == "process":
+            forked = ForkedSegments(
+                self._segments, rec.stats, rec.fraction, keep_recorded=self.recorded is not None
+            )
+            segments, fraction = forked, forked.fraction
+        else:
+            segments = self._segments(should_stop)
+            if mode == "thread":
+                segments = _overlapped(segments)
         try:
             for k, (kind, a, b) in enumerate(segments, 1):
                 if kind is _ROWS:
@@ -685,6 +729,8 @@ class Replayer:
                     tp = type(b)
                     if tp is PoseBlock or tp is PoseRecord:
                         self._recorded(b)
+                    elif tp is PoseCount:
+                        st.recorded_poses += b.n
                     elif tp is ControlRecord:
                         self._control(b, sink, a)
                     else:
@@ -695,7 +741,7 @@ class Replayer:
                         sink.add_poses(poses)
                 if kind is _ROWS or k & 255 == 0:
                     if progress is not None:
-                        progress(rec.fraction(), st.readings)
+                        progress(fraction(), st.readings)
                     if should_stop():
                         break
         finally:

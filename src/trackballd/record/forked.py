@@ -1,0 +1,266 @@
+"""The offline replay's parser in a child process (`Replayer.run_offline(overlap="process")`).
+
+Parsing a log (zlib, base64 and ~1 us of Python a line) and the pipeline take about
+0.4 s and 0.8 s of CPU an hour of 1 kHz input. A thread cannot run them side by side
+(the parser's Python holds the GIL); a forked child can, on the second core. The child
+runs `Replayer._segments` unchanged, on its copy of the recording, and hands the
+parent every segment in order:
+
+- reading columns through shared memory: `SLOTS` slots of `SLOT_BYTES`, used in turn;
+  the parent releases a slot when it asks for the next segment (the segment's arrays
+  are views of the slot, valid until then) by counting it in the shared header and
+  waking the child through a pipe (non-blocking on the parent's side: a full pipe
+  already holds a wake-up). Columns too big for a slot go through the message pipe.
+- everything else (records, errors, the read stats at the end, how far the parse has
+  got) pickled through a pipe, in order.
+
+The child ignores SIGINT (Ctrl-C reaches the whole process group: the parent decides
+when to stop, as with one process) and leaves with `os._exit` (it runs none of the
+parent's exit handlers and flushes none of its buffers). If the parent goes away the
+child's next write or wait fails and it leaves; if the child dies, the parent raises
+`RecordingError`. An error in the parse (a bad line) is raised in the parent at its
+place in the order, after the segments before it, as with one process.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import pickle
+import signal
+from collections.abc import Callable, Iterator
+from typing import IO, Any
+
+import numpy as np
+
+from ..devices.formats.logfile import PoseBlock, PoseRecord
+from ..devices.formats.replay import ReadStats
+from ..errors import RecordingError
+
+SLOTS = 8  # segments the child may be ahead of the parent (bounds memory, as _AHEAD)
+SLOT_BYTES = 4 << 20  # (7, 74898) int64: a segment of max_run = 1 << 16 readings fits
+_HEADER = 64  # the shared header: slots released so far (uint64)
+_ITEMS = 256  # records pickled together (one message)
+
+_ROWS = "rows"  # the Replayer's segment kinds
+_ITEM = "item"
+
+
+class PoseCount:
+    """What the child sends for recorded poses the parent does not keep (only counts)."""
+
+    __slots__ = ("n",)
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (PoseCount, (self.n,))
+
+
+def _stats(st: ReadStats) -> tuple[int, list[tuple[int, str]], int, str]:
+    return st.records, list(st.skipped), st.bad_reports, st.first_bad_report
+
+
+def _error(e: BaseException) -> BaseException:
+    """`e` if it survives pickling, else a RecordingError saying what it was."""
+    try:
+        pickle.loads(pickle.dumps(e))
+    except Exception:  # anything unpicklable: its type and text still reach the user
+        return RecordingError(f"the parser failed: {type(e).__name__}: {e}")
+    return e
+
+
+def _child(
+    segments: Iterator[tuple[str, Any, Any]],
+    stats: ReadStats,
+    fraction: Callable[[], float],
+    out: IO[bytes],
+    wake: int,
+    ring: mmap.mmap,
+    keep_recorded: bool,
+) -> None:
+    released = np.frombuffer(ring, np.uint64, 1, 0)
+    slot = 0  # slots used so far
+    items: list[tuple[str, Any, Any]] = []
+
+    def send(msg: tuple[Any, ...]) -> None:
+        pickle.dump(msg, out, pickle.HIGHEST_PROTOCOL)
+
+    def flush_items() -> None:
+        if items:
+            send(("items", items, fraction()))
+            items.clear()
+
+    try:
+        for kind, a, b in segments:
+            if kind is not _ROWS:
+                if not keep_recorded and type(b) in (PoseBlock, PoseRecord):
+                    b = PoseCount(len(b) if type(b) is PoseBlock else 1)
+                items.append((kind, a, b))
+                if len(items) >= _ITEMS:
+                    flush_items()
+                continue
+            flush_items()
+            cols: np.ndarray[Any, Any] = b
+            n = cols.shape[1]
+            if cols.nbytes > SLOT_BYTES:
+                send(("rowsb", a, cols, fraction()))
+                continue
+            while slot - int(released[0]) >= SLOTS:
+                out.flush()  # the parent may be waiting for what is buffered
+                if not os.read(wake, 4096):
+                    return  # the parent is gone
+            off = _HEADER + (slot % SLOTS) * SLOT_BYTES
+            view = np.frombuffer(ring, np.int64, 7 * n, off).reshape(7, n)
+            np.copyto(view, cols)
+            del view
+            send(("rows", a, slot % SLOTS, n, fraction()))
+            slot += 1
+            out.flush()
+        flush_items()
+        send(("end", _stats(stats), fraction()))
+    except BaseException as e:  # handed to the parent, raised there in order
+        try:
+            flush_items()
+            send(("err", _error(e), _stats(stats), fraction()))
+        except BaseException:  # noqa: S110  (the parent is gone: nothing to tell)
+            pass
+    finally:
+        try:
+            out.flush()
+        except BaseException:  # noqa: S110
+            pass
+
+
+class ForkedSegments:
+    """`segments()` run in a forked child; iterate for its values, in order; `close()`
+    (or the end, or an error) ends the child. `fraction()`: how far the child's parse has
+    got (for progress). The read stats are copied into `stats` at the end or error."""
+
+    def __init__(
+        self,
+        segments: Callable[[], Iterator[tuple[str, Any, Any]]],
+        stats: ReadStats,
+        fraction: Callable[[], float],
+        *,
+        keep_recorded: bool = True,
+    ) -> None:
+        self.stats = stats
+        self._fraction = 0.0
+        self._ring = mmap.mmap(-1, _HEADER + SLOTS * SLOT_BYTES)
+        self._released = np.frombuffer(self._ring, np.uint64, 1, 0)
+        self._held = False  # the last segment handed out is in a slot
+        self._pending: list[tuple[str, Any, Any]] = []
+        self._done = False
+        r, w = os.pipe()
+        wr, ww = os.pipe()
+        try:
+            pid = os.fork()
+        except BaseException:
+            for fd in (r, w, wr, ww):
+                os.close(fd)
+            raise
+        if pid == 0:  # the child
+            code = 0
+            try:
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                os.close(r)
+                os.close(ww)
+                with os.fdopen(w, "wb", buffering=1 << 16) as out:
+                    _child(segments(), stats, fraction, out, wr, self._ring, keep_recorded)
+            except BaseException:
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(w)
+        os.close(wr)
+        self.pid: int | None = pid
+        self._in = os.fdopen(r, "rb", buffering=1 << 16)
+        self._wake = ww
+        os.set_blocking(ww, False)
+
+    def fraction(self) -> float:
+        return self._fraction
+
+    def __iter__(self) -> ForkedSegments:
+        return self
+
+    def _release(self) -> None:
+        if self._held:
+            self._held = False
+            self._released[0] += np.uint64(1)
+            try:
+                os.write(self._wake, b"\0")
+            except (BlockingIOError, BrokenPipeError):
+                pass  # a full pipe holds a wake-up already; a closed one: the child left
+
+    def __next__(self) -> tuple[str, Any, Any]:
+        self._release()
+        while not self._pending:
+            if self._done:
+                raise StopIteration
+            self._receive()
+        return self._pending.pop()
+
+    def _receive(self) -> None:
+        try:
+            msg = pickle.load(self._in)
+        except EOFError:
+            self._done = True
+            status = self._reap()
+            raise RecordingError(
+                f"the parser process ended without finishing ({status})"
+            ) from None
+        kind = msg[0]
+        self._fraction = msg[-1]
+        if kind == "rows":
+            _, dev, slot, n, _ = msg
+            off = _HEADER + slot * SLOT_BYTES
+            self._pending.append((_ROWS, dev, np.frombuffer(self._ring, np.int64, 7 * n, off)
+                                  .reshape(7, n)))  # fmt: skip
+            self._held = True
+        elif kind == "rowsb":
+            self._pending.append((_ROWS, msg[1], msg[2]))
+        elif kind == "items":
+            self._pending.extend(reversed(msg[1]))
+        else:
+            self._done = True
+            st = self.stats
+            st.records, st.skipped, st.bad_reports, st.first_bad_report = msg[-2]
+            self.close()
+            if kind == "err":
+                raise msg[1]
+
+    def _reap(self) -> str:
+        pid, self.pid = self.pid, None
+        if pid is None:
+            return "reaped"
+        _, status = os.waitpid(pid, 0)
+        if os.WIFSIGNALED(status):
+            return f"killed by signal {os.WTERMSIG(status)}"
+        return f"exit status {os.WEXITSTATUS(status)}"
+
+    def close(self) -> None:
+        """End the child (killed, if still parsing) and free the pipes; idempotent."""
+        if self.pid is not None:
+            if not self._done:
+                try:
+                    os.kill(self.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            self._reap()
+        if not self._in.closed:
+            self._in.close()
+        if self._wake >= 0:
+            os.close(self._wake)
+            self._wake = -1
+        self._done = True
+        self._pending.clear()
+
+
+__all__ = ["SLOTS", "SLOT_BYTES", "ForkedSegments", "PoseCount"]
