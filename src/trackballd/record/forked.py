@@ -24,6 +24,7 @@ place in the order, after the segments before it, as with one process.
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import os
 import pickle
@@ -124,16 +125,12 @@ def _child(
         flush_items()
         send(("end", _stats(stats), fraction()))
     except BaseException as e:  # handed to the parent, raised there in order
-        try:
+        with contextlib.suppress(BaseException):  # the parent is gone: nothing to tell
             flush_items()
             send(("err", _error(e), _stats(stats), fraction()))
-        except BaseException:  # noqa: S110  (the parent is gone: nothing to tell)
-            pass
     finally:
-        try:
+        with contextlib.suppress(BaseException):
             out.flush()
-        except BaseException:  # noqa: S110
-            pass
 
 
 class ForkedSegments:
@@ -194,10 +191,9 @@ class ForkedSegments:
         if self._held:
             self._held = False
             self._released[0] += np.uint64(1)
-            try:
+            # a full pipe holds a wake-up already; a closed one: the child has left
+            with contextlib.suppress(BlockingIOError, BrokenPipeError):
                 os.write(self._wake, b"\0")
-            except (BlockingIOError, BrokenPipeError):
-                pass  # a full pipe holds a wake-up already; a closed one: the child left
 
     def __next__(self) -> tuple[str, Any, Any]:
         self._release()
@@ -213,9 +209,7 @@ class ForkedSegments:
         except EOFError:
             self._done = True
             status = self._reap()
-            raise RecordingError(
-                f"the parser process ended without finishing ({status})"
-            ) from None
+            raise RecordingError(f"the parser process ended without finishing ({status})") from None
         kind = msg[0]
         self._fraction = msg[-1]
         if kind == "rows":
@@ -249,10 +243,8 @@ class ForkedSegments:
         """End the child (killed, if still parsing) and free the pipes; idempotent."""
         if self.pid is not None:
             if not self._done:
-                try:
+                with contextlib.suppress(ProcessLookupError):
                     os.kill(self.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
             self._reap()
         if not self._in.closed:
             self._in.close()

@@ -43,7 +43,6 @@ import os
 import queue
 import threading
 import time
-import zipfile
 from bisect import bisect_left
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
@@ -51,7 +50,6 @@ from itertools import accumulate
 from typing import IO, Any, Protocol, TypeVar
 
 import numpy as np
-from numpy.lib import format as npformat
 from numpy.typing import NDArray
 
 from ..controller import Pipeline, PipelineConfig, Pose, PoseBatch, RelativeBatch
@@ -68,6 +66,7 @@ from ..devices.formats.replay import Pacer, Recording
 from ..devices.readings import RelativeMotion
 from ..errors import LogFormatError, RecordingError, TrackballdError
 from .forked import ForkedSegments, PoseCount
+from .npzfile import write_npz
 from .recorder import apply_control
 
 log = logging.getLogger(__name__)
@@ -405,32 +404,17 @@ class NpzPoseSink(MemorySink):
         self.path = path
 
     def close(self) -> None:
+        # what np.savez writes, each column streamed from its chunks (npzfile.py)
         cols = self.columns
+        members = {"devices": [np.array(cols.devices, dtype=str)]}
+        if cols.n:
+            members.update(cols.chunks())
+        else:
+            members.update({k: [v] for k, v in cols.arrays().items()})
         try:
-            with open(self.path, "wb") as f:
-                if not cols.n:
-                    np.savez(f, devices=np.array(cols.devices, dtype=str), **cols.arrays())  # type: ignore[arg-type]
-                    return
-                # what np.savez writes (the same members, in the same order, .npy format
-                # 1.0, stored), but each column streamed from its chunks: joining them
-                # first would copy every pose once more (~10 % of an hour's replay)
-                with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
-                    _npy_member(z, "devices", [np.array(cols.devices, dtype=str)])
-                    for key, parts in cols.chunks().items():
-                        _npy_member(z, key, parts)
+            write_npz(self.path, members)
         except OSError as e:
             raise RecordingError(f"cannot write {self.path}: {e.strerror}") from None
-
-
-def _npy_member(z: zipfile.ZipFile, key: str, parts: list[NDArray[Any]]) -> None:
-    """One .npy member of an .npz: the arrays `parts` joined along their first axis."""
-    dtype = parts[0].dtype
-    shape = (sum(len(p) for p in parts), *parts[0].shape[1:])
-    header = {"descr": npformat.dtype_to_descr(dtype), "fortran_order": False, "shape": shape}
-    with z.open(key + ".npy", "w", force_zip64=True) as fid:
-        npformat.write_array_header_1_0(fid, header)
-        for p in parts:
-            fid.write(np.ascontiguousarray(p, dtype).data)
 
 
 class TeeSink:
