@@ -311,6 +311,7 @@ class _Out:
     def __init__(self, capacity: int, device_id: str) -> None:
         self.device_id = device_id
         self.n = 0
+        self.free: list[Any] = []  # free drags' spans whose rotations wait (_free_poses)
         self._alloc(max(capacity, 16))
 
     def _alloc(self, cap: int) -> None:
@@ -425,6 +426,8 @@ def run_batch(pl: Pipeline, batch: RelativeBatch) -> PoseBatch:
             if b < c1 - c0:
                 out.add_poses(pl.feed(run.reading(b)))
             i = b + 1
+        if out.free:
+            _free_poses(out, run)
     return out.result(pl._seq)
 
 
@@ -727,69 +730,171 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
 
     Three passes: the crossings and their rim points, in 2-D (where the cursor leaves
     the sphere does not depend on the rotation: `_crossings`), the commits at all rim
-    points (`commit_chain`), then the poses of all readings, all segments at once."""
+    points (`commit_chain`), then the poses of all readings, all segments at once. The
+    last pass waits for the chunk's other free drags (`_free_poses`, one pass for all:
+    numpy's cost per call was most of it for a span of a few thousand readings); the
+    manipulator gets the span's last pose now (`_set_last_free`), as feed would leave it,
+    for the feed calls between spans. With inertia the poses are made at once (the
+    release samples them)."""
     b0 = d.b
     m0 = d.m9
-    sx, sy, r2 = dev.sx, dev.sy, d.r2
     segs, rims = _crossings(pl, dev, d, run, i0, i1)
-    nseg = len(segs) // 6
-    if nseg > 1:
-        bs = commit_chain(d, rims)
-    sl, mask = _rows(pl, d, run, i0, i1, out)
+    bs = commit_chain(d, rims) if len(segs) > 6 else []
+    sl, _ = _rows(pl, d, run, i0, i1, out)
     if sl.stop == sl.start:
         return
-    ncx = run.cx[i0 + 1 : i1 + 1]  # the counts after each reading
-    ncy = run.cy[i0 + 1 : i1 + 1]
-    if mask is not None:
-        ncx = ncx[mask]
-        ncy = ncy[mask]
-    # Every value is computed with feed's operations in feed's order (a product's or a
-    # sum's two operands may swap: IEEE rounding is commutative), mostly in place.
-    m: Any
-    bq: Any
-    ox: F64
-    oy: F64
-    if nseg == 1:
-        ox = np.multiply(ncx - segs[0], sx)
-        oy = np.multiply(ncy - segs[1], sy)
-        ox += segs[2]
-        oy += segs[3]
-        m = m0
-        bq = b0
-    else:
-        # A table of each segment's values (a row each): the anchor's counts and offset,
-        # b (and the eye's frame, which turns with b) before the segment, repeated over
-        # its rows (its moving readings). The counts are exact in float64, so (counts -
-        # anchor) is the integer feed multiplies by s.
-        eye = d.target == EYE_TARGET
-        sg = np.array(segs, np.float64).reshape(nseg, 6)
-        cb = np.array([*b0, *m0, *bs] if eye else [*b0, *bs], np.float64)
-        cb = cb.reshape(-1, 13 if eye else 4)[sg[:, 5].astype(np.intp)]
-        tab = np.empty((nseg, 17 if eye else 8))
-        tab[:, :4] = sg[:, :4]
-        tab[:, 4:] = cb
-        bounds = sg[:, 4].astype(np.intp)
-        if mask is None:
-            cnt = np.diff(bounds, append=i1 - i0)
+    out.t[sl] = d.t0  # rotation about the target's origin keeps its translation
+    eye = d.target == EYE_TARGET
+    key = (d.hyper, d.mode == "trackball", eye, d.r2, d.inv_r, dev.sx, dev.sy, () if eye else m0)
+    bl = [*b0, *m0, *bs] if eye else [*b0, *bs]
+    out.free.append((key, sl.start, sl.stop, i0, i1, segs, bl))
+    if d.trk is not None:
+        _free_poses(out, run)
+    _set_last_free(pl, d, dev)
+
+
+def _set_last_free(pl: Pipeline, d: _Drag, dev: _Dev) -> None:
+    """The manipulator's pose after a free drag's span: feed's `_step_free` at the cursor
+    the span left (`dev.ox`, `dev.oy`), operation for operation as `_free_quats` does
+    them, so it is the span's last row to the bit."""
+    sqrt = math.sqrt
+    ox, oy, r2 = dev.ox, dev.oy, d.r2
+    rho2 = ox * ox + oy * oy
+    if d.hyper:
+        if rho2 <= 0.5 * r2:
+            e = r2 - rho2
+            z = sqrt(e if e > 0.0 else 0.0)
         else:
-            cm = np.zeros(i1 - i0 + 1, np.int64)
-            np.cumsum(mask, out=cm[1:])
-            cnt = np.diff(cm[bounds], append=cm[-1])
-        rep = np.repeat(tab.T, cnt, axis=1)
-        ox = np.subtract(ncx, rep[0])
-        ox *= sx
-        ox += rep[2]
-        oy = np.subtract(ncy, rep[1])
-        oy *= sy
-        oy += rep[3]
-        bq = rep[4:8]
-        # ego motion (the eye's drag): the frame turns with the eye
-        m = rep[8:] if eye else m0
+            z = 0.5 * r2 / sqrt(rho2)
+        nn = 1.0 / sqrt(z * z + rho2)
+        vx = ox * nn
+        vy = oy * nn
+        vz = z * nn
+    else:
+        k = d.inv_r
+        vx = ox * k
+        vy = oy * k
+        e = r2 - rho2
+        vz = (sqrt(e) if e >= 0.0 else math.nan) * k
+    if d.mode == "trackball":
+        hz = vz + 1.0
+        nn = 1.0 / sqrt(vx * vx + vy * vy + hz * hz)
+        mw = hz * nn
+        mx = -vy * nn
+        my = vx * nn
+    else:
+        mw = vz
+        mx = -vy
+        my = vx
+    m = d.m9
+    wx = m[0] * mx + m[1] * my
+    wy = m[3] * mx + m[4] * my
+    wz = m[6] * mx + m[7] * my
+    bw, bx, by, bz = d.b
+    q = (
+        mw * bw - wx * bx - wy * by - wz * bz,
+        mw * bx + bw * wx + wy * bz - wz * by,
+        mw * by + bw * wy + wz * bx - wx * bz,
+        mw * bz + bw * wz + wx * by - wy * bx,
+    )
+    t0 = d.t0
+    pl._m._set_pose(
+        d.target, _new(RigTForm, ((float(t0[0]), float(t0[1]), float(t0[2])), _new(Quat, q)))
+    )
+
+
+def _free_poses(out: _Out, run: _Run) -> None:
+    """The rotations of the free drags' spans waiting in `out.free` (all of `run`'s chunk),
+    into their rows: one vector pass for the spans that share their constants (the
+    sphere, the mapping, the gain, and the frame unless it is the eye's, which turns)."""
+    groups: dict[Any, list[Any]] = {}
+    for job in out.free:
+        groups.setdefault(job[0], []).append(job)
+    out.free.clear()
+    for key, jobs in groups.items():
+        _free_group(out, run, key, jobs)
+
+
+def _free_group(out: _Out, run: _Run, key: Any, jobs: list[Any]) -> None:
+    hyper, trackball, eye, r2, inv_r, sx, sy, m0 = key
+    w = 13 if eye else 4
+    segs: list[float] = []
+    bl: list[float] = []
+    nsegs: list[int] = []
+    nbs: list[int] = []
+    for _, _, _, _, _, sg_, bl_ in jobs:
+        segs += sg_
+        bl += bl_
+        nsegs.append(len(sg_) // 6)
+        nbs.append(len(bl_) // w)
+    nj = len(jobs)
+    cols = np.array([j[1:5] for j in jobs], np.intp).T  # row start, stop, i0, i1
+    r0s, r1s, i0s, i1s = cols[0], cols[1], cols[2], cols[3]
+    nseg = len(segs) // 6
+    # A table of each segment's values (a row each): the anchor's counts and offset,
+    # b (and the eye's frame, which turns with b) before the segment, repeated over its
+    # rows (its moving readings). The counts are exact in float64, so (counts - anchor)
+    # is the integer feed multiplies by s.
+    sg = np.fromiter(segs, np.float64, len(segs)).reshape(nseg, 6)
+    jid = np.repeat(np.arange(nj), nsegs)
+    base = np.zeros(nj, np.intp)
+    np.cumsum(nbs[:-1], out=base[1:])
+    tab = np.empty((nseg, 4 + w))
+    tab[:, :4] = sg[:, :4]
+    tab[:, 4:] = np.fromiter(bl, np.float64, len(bl)).reshape(-1, w)[
+        base[jid] + sg[:, 5].astype(np.intp)
+    ]
+    starts = i0s[jid] + sg[:, 4].astype(np.intp)
+    ends = np.empty_like(starts)
+    ends[:-1] = starts[1:]
+    ends[np.cumsum(nsegs) - 1] = i1s
+    moving = run.moving
+    cm = np.zeros(len(moving) + 1, np.intp)  # moving readings before each position
+    np.cumsum(moving, out=cm[1:])
+    cnt = cm[ends] - cm[starts]
+    if nj == 1:
+        idx = np.flatnonzero(moving[i0s[0] : i1s[0]])
+        idx += i0s[0]
+    else:
+        marks = np.zeros(len(moving) + 1, np.int8)
+        marks[i0s] = 1
+        marks[i1s] -= 1
+        inside = np.cumsum(marks[:-1], dtype=np.int8).view(np.bool_)
+        idx = np.flatnonzero(moving & inside)
+    nrows = len(idx)
+    assert nrows == int((r1s - r0s).sum())
+    idx += 1  # the counts after each reading
+    rep = np.repeat(tab.T, cnt, axis=1)
+    ox = np.subtract(run.cx[idx], rep[0])
+    ox *= sx
+    ox += rep[2]
+    oy = np.subtract(run.cy[idx], rep[1])
+    oy *= sy
+    oy += rep[3]
+    # ego motion (the eye's drag): the frame turns with the eye
+    m = rep[8:] if eye else m0
+    contiguous = int(r1s[-1] - r0s[0]) == nrows
+    q = out.q[int(r0s[0]) : int(r1s[-1])] if contiguous else np.empty((nrows, 4))
+    _free_quats(ox, oy, hyper, trackball, r2, inv_r, m, rep[4:8], q)
+    if not contiguous:
+        rows = np.repeat(r0s - cm[i0s], r1s - r0s)
+        rows += cm[idx - 1]
+        out.q[rows] = q
+
+
+def _free_quats(
+    ox: F64, oy: F64, hyper: bool, trackball: bool, r2: float, inv_r: float, m: Any, bq: Any,
+    q: F64,
+) -> None:  # fmt: skip
+    """q = the free drag's rotations at cursor offsets (ox, oy) from the anchor (the sphere
+    point, the arcball or trackball rotation to it in the frame `m`, then b `bq`), in
+    feed's operations in feed's order (a product's or a sum's two operands may swap: IEEE
+    rounding is commutative), mostly in place (ox and oy are used up)."""
     tmp: F64 = np.empty_like(ox)
     rho2 = ox * ox
     np.multiply(oy, oy, out=tmp)
     rho2 += tmp
-    if d.hyper:
+    if hyper:
         with np.errstate(divide="ignore", invalid="ignore"):
             z = np.where(
                 rho2 <= 0.5 * r2,
@@ -807,15 +912,14 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
         vz = z
         vz *= nn
     else:
-        k_inv = d.inv_r
         vx = ox
-        vx *= k_inv
+        vx *= inv_r
         vy = oy
-        vy *= k_inv
+        vy *= inv_r
         vz = np.subtract(r2, rho2, out=rho2)
         np.sqrt(vz, out=vz)
-        vz *= k_inv
-    if d.mode == "trackball":
+        vz *= inv_r
+    if trackball:
         hz = vz
         hz += 1.0
         nn = vx * vx
@@ -845,9 +949,7 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
     wz = m[6] * mx
     np.multiply(m[7], my, out=tmp)
     wz += tmp
-    _qmul_into(out.q[sl], mw, wx, wy, wz, bq[0], bq[1], bq[2], bq[3], tmp)
-    out.t[sl] = d.t0  # rotation about the target's origin keeps its translation
-    _set_last(pl, d, out, sl)
+    _qmul_into(q, mw, wx, wy, wz, bq[0], bq[1], bq[2], bq[3], tmp)
 
 
 def _roll_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int, out: _Out) -> None:
