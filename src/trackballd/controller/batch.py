@@ -876,10 +876,11 @@ def _free_group(out: _Out, run: _Run, key: Any, jobs: list[Any]) -> None:
     contiguous = int(r1s[-1] - r0s[0]) == nrows
     q = out.q[int(r0s[0]) : int(r1s[-1])] if contiguous else np.empty((nrows, 4))
     _free_quats(ox, oy, hyper, trackball, r2, inv_r, m, rep[4:8], q)
-    if not contiguous:
-        rows = np.repeat(r0s - cm[i0s], r1s - r0s)
-        rows += cm[idx - 1]
-        out.q[rows] = q
+    if not contiguous:  # feed's rows (button edges) between the spans: a copy a span
+        k = 0
+        for r0, r1 in zip(r0s.tolist(), r1s.tolist(), strict=True):
+            out.q[r0:r1] = q[k : k + r1 - r0]
+            k += r1 - r0
 
 
 def _free_quats(
