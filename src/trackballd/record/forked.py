@@ -11,8 +11,8 @@ parent every segment in order:
   are views of the slot, valid until then) by counting it in the shared header and
   waking the child through a pipe (non-blocking on the parent's side: a full pipe
   already holds a wake-up). Columns too big for a slot go through the message pipe.
-- everything else (records, errors, the read stats at the end, how far the parse has
-  got) pickled through a pipe, in order.
+- everything else (records, errors, the lines skipped so far and the other read stats,
+  how far the parse has got) pickled through a pipe, in order.
 
 The child ignores SIGINT (Ctrl-C reaches the whole process group: the parent decides
 when to stop, as with one process) and leaves with `os._exit` (it runs none of the
@@ -62,10 +62,6 @@ class PoseCount:
         return (PoseCount, (self.n,))
 
 
-def _stats(st: ReadStats) -> tuple[int, list[tuple[int, str]], int, str]:
-    return st.records, list(st.skipped), st.bad_reports, st.first_bad_report
-
-
 def _error(e: BaseException) -> BaseException:
     """`e` if it survives pickling, else a RecordingError saying what it was."""
     try:
@@ -87,13 +83,20 @@ def _child(
     released = np.frombuffer(ring, np.uint64, 1, 0)
     slot = 0  # slots used so far
     items: list[tuple[str, Any, Any]] = []
+    # the skipped lines the parent has: the list it had at the fork, until the reader
+    # starts a new one (a log's reader does, and fills it as it skips)
+    have: list[Any] = [stats.skipped, len(stats.skipped)]
 
     def send(msg: tuple[Any, ...]) -> None:
-        pickle.dump(msg, out, pickle.HIGHEST_PROTOCOL)
+        sk = stats.skipped
+        base = have[1] if sk is have[0] else 0
+        have[:] = [sk, len(sk)]
+        delta = (base, sk[base:], stats.bad_reports, stats.first_bad_report)
+        pickle.dump((*msg, fraction(), delta), out, pickle.HIGHEST_PROTOCOL)
 
     def flush_items() -> None:
         if items:
-            send(("items", items, fraction()))
+            send(("items", items))
             items.clear()
 
     try:
@@ -109,7 +112,7 @@ def _child(
             cols: np.ndarray[Any, Any] = b
             n = cols.shape[1]
             if cols.nbytes > SLOT_BYTES:
-                send(("rowsb", a, cols, fraction()))
+                send(("rowsb", a, cols))
                 continue
             while slot - int(released[0]) >= SLOTS:
                 out.flush()  # the parent may be waiting for what is buffered
@@ -119,15 +122,15 @@ def _child(
             view = np.frombuffer(ring, np.int64, 7 * n, off).reshape(7, n)
             np.copyto(view, cols)
             del view
-            send(("rows", a, slot % SLOTS, n, fraction()))
+            send(("rows", a, slot % SLOTS, n))
             slot += 1
             out.flush()
         flush_items()
-        send(("end", _stats(stats), fraction()))
+        send(("end", stats.records))
     except BaseException as e:  # handed to the parent, raised there in order
         with contextlib.suppress(BaseException):  # the parent is gone: nothing to tell
             flush_items()
-            send(("err", _error(e), _stats(stats), fraction()))
+            send(("err", _error(e), stats.records))
     finally:
         with contextlib.suppress(BaseException):
             out.flush()
@@ -136,7 +139,7 @@ def _child(
 class ForkedSegments:
     """`segments()` run in a forked child; iterate for its values, in order; `close()`
     (or the end, or an error) ends the child. `fraction()`: how far the child's parse has
-    got (for progress). The read stats are copied into `stats` at the end or error."""
+    got (for progress). The read stats come into `stats` with every message."""
 
     def __init__(
         self,
@@ -211,12 +214,17 @@ class ForkedSegments:
             status = self._reap()
             raise RecordingError(f"the parser process ended without finishing ({status})") from None
         kind = msg[0]
-        self._fraction = msg[-1]
+        self._fraction = msg[-2]
+        base, skipped, bad, first_bad = msg[-1]
+        st = self.stats
+        del st.skipped[base:]
+        st.skipped += skipped
+        st.bad_reports, st.first_bad_report = bad, first_bad
         if kind == "rows":
-            _, dev, slot, n, _ = msg
+            _, dev, slot, n = msg[:4]
             off = _HEADER + slot * SLOT_BYTES
-            self._pending.append((_ROWS, dev, np.frombuffer(self._ring, np.int64, 7 * n, off)
-                                  .reshape(7, n)))  # fmt: skip
+            cols = np.frombuffer(self._ring, np.int64, 7 * n, off).reshape(7, n)
+            self._pending.append((_ROWS, dev, cols))
             self._held = True
         elif kind == "rowsb":
             self._pending.append((_ROWS, msg[1], msg[2]))
@@ -224,8 +232,7 @@ class ForkedSegments:
             self._pending.extend(reversed(msg[1]))
         else:
             self._done = True
-            st = self.stats
-            st.records, st.skipped, st.bad_reports, st.first_bad_report = msg[-2]
+            st.records = msg[-3]
             self.close()
             if kind == "err":
                 raise msg[1]

@@ -234,6 +234,7 @@ def _open_log(path: str, skip_bad: bool) -> Recording:
 
     def records() -> Iterator[tuple[int, Record]]:
         ls = LogReadStats()
+        stats.skipped = ls.skipped  # filled as lines are skipped (a forked parser sends them)
         _, recs = iter_log(_log_lines(path, done), path, skip_bad=skip_bad, stats=ls)
         try:
             yield from recs
@@ -242,6 +243,7 @@ def _open_log(path: str, skip_bad: bool) -> Recording:
 
     def items(runs: bool = False) -> Iterator[tuple[int, Record | Block | RelRun]]:
         ls = LogReadStats()
+        stats.skipped = ls.skipped
         try:
             f = open(path, "rb")  # noqa: SIM115
         except OSError as e:
