@@ -179,6 +179,11 @@ class ForkedSegments:
                 os._exit(code)
         os.close(w)
         os.close(wr)
+        # The parse's arrays of a few MB (made here with one process) kept glibc's mmap
+        # threshold up (it follows the largest block freed); without them, the pipeline's
+        # per-chunk temporaries (100 KB-1 MB) were fresh mmaps, faulted in page by page
+        # each time (+34 k page faults an hour, ~0.2 s). One such block raises it again.
+        np.empty(SLOT_BYTES, np.uint8)
         self.pid: int | None = pid
         self._in = os.fdopen(r, "rb", buffering=1 << 16)
         self._wake = ww
