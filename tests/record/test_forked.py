@@ -26,7 +26,6 @@ from trackballd.errors import LogFormatError, RecordingError
 from trackballd.record import forked
 from trackballd.record.configjson import pipeline_config_to_json
 from trackballd.record.replayer import (
-    FORK_MIN_BYTES,
     MemorySink,
     PoseColumns,
     Replayer,
@@ -194,14 +193,21 @@ def test_stopping_early_ends_the_child(tmp_path) -> None:
     assert _no_children()
 
 
-def test_auto_forks_for_a_big_log_only(tmp_path, monkeypatch) -> None:
+def test_auto_forks_for_a_big_log_with_a_core_to_spare(tmp_path, monkeypatch) -> None:
     from trackballd.record import replayer
 
     cfg = PipelineConfig()
     small = open_recording(_log(tmp_path, cfg))
-    assert Replayer(small, cfg)._overlap("auto") == ""
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0, 1}, raising=False)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.2, 0.2))
+    assert Replayer(small, cfg)._overlap("auto") == ""  # too small to pay
     monkeypatch.setattr(replayer, "FORK_MIN_BYTES", 1)
     assert Replayer(small, cfg)._overlap("auto") == "process"
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 0.2, 0.2))  # both cores busy
+    assert Replayer(small, cfg)._overlap("auto") == ""
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.2, 0.2))
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0})  # one core
+    assert Replayer(small, cfg)._overlap("auto") == ""
 
 
 def _children(pid: int) -> list[int]:
@@ -214,23 +220,23 @@ def _children(pid: int) -> list[int]:
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux /proc")
 def test_cli_offline_replay_interrupted_with_its_parser_in_a_child(tmp_path) -> None:
-    # a readable log (one JSON object a reading parses ~50x slower than blocks) big
-    # enough for `auto` to fork: the replay is still parsing when Ctrl-C comes. Its
-    # second line is bad: the child's warning about it (--skip-bad) says it is parsing.
+    # a readable log (one JSON object a reading parses ~50x slower than blocks), two
+    # devices taking turns (a run each turn): the replay is still parsing when Ctrl-C
+    # comes. Its second line is bad: the child's
+    # warning about it (--skip-bad) says it is parsing.
     log = tmp_path / "big.jsonl"
     meta = {"pipeline_config": pipeline_config_to_json(PipelineConfig())}
-    n = FORK_MIN_BYTES // 60
+    n = 60_000
     with LogWriter(log, meta, compact=False) as w:
         for i in range(n):
             w.append(RelativeMotion(3, (i // 7) % 5 - 2, buttons=1, t_ns=10**9 + i * 10**6,
-                                    seq=i + 1, device_id="m"))  # fmt: skip
+                                    seq=i + 1, device_id="ab"[i // 2000 % 2]))  # fmt: skip
     head, rest = log.read_bytes().split(b"\n", 1)
     log.write_bytes(head + b"\n{not json\n" + rest)
-    assert log.stat().st_size >= FORK_MIN_BYTES
     out = tmp_path / "p.npz"
     p = subprocess.Popen(
         [sys.executable, "-m", "trackballd", "replay", str(log), "--out", str(out),
-         "--skip-bad"],
+         "--skip-bad", "--parallel", "on"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=cli_env(tmp_path),
         start_new_session=True,
     )  # fmt: skip
@@ -253,3 +259,22 @@ def test_cli_offline_replay_interrupted_with_its_parser_in_a_child(tmp_path) -> 
         assert not os.path.exists(f"/proc/{k}")
     with np.load(out) as z:  # what was replayed before Ctrl-C is written, whole
         assert 0 < len(z["q"]) < n
+
+
+def test_cli_parallel_on_and_off_write_the_same_npz(tmp_path) -> None:
+    log = _log(tmp_path, PipelineConfig())
+    outs = {}
+    for mode in ("on", "off"):
+        out = tmp_path / f"{mode}.npz"
+        p = subprocess.run(
+            [sys.executable, "-m", "trackballd", "replay", str(log), "--out", str(out),
+             "--parallel", mode],
+            capture_output=True, text=True, env=cli_env(tmp_path), timeout=120,
+        )  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        with np.load(out) as z:
+            outs[mode] = {k: z[k] for k in z}
+    assert list(outs["on"]) == list(outs["off"])
+    for k, v in outs["off"].items():
+        assert v.dtype == outs["on"][k].dtype and np.array_equal(v, outs["on"][k]), k
+    assert len(outs["on"]["q"]) > 1000

@@ -3,6 +3,7 @@
     trackballd record [DEVICE_URL] -o FILE [--duration S] [--format auto|log|hid|serial]
     trackballd replay LOG [--speed X|max] [--out poses.jsonl|poses.npz|-] [--skip-bad]
                           [--config FILE] [--engine auto|batch|feed] [--check]
+                          [--parallel auto|on|off]
 
 `record` reads the device (default: the simulated one) until Ctrl-C, SIGTERM
 or `--duration`. `replay` plays any recording (trackballd log, hid-recorder,
@@ -123,6 +124,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=DEFAULT_MAX_PAUSE_MS,
         help=f"paced: cap recorded pauses at this (default {DEFAULT_MAX_PAUSE_MS:g}; 0 = no cap)",
+    )
+    p.add_argument(
+        "--parallel",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="offline: parse the log in a second process while this one runs the pipeline "
+        "(auto, the default: for a log of 4 MB or more when a core is free); the poses are "
+        "the same either way",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run_replay)
@@ -322,7 +331,8 @@ def run_replay(args: argparse.Namespace) -> int:
     try:
         with _stop_on_signals(lambda: None) as stopped:
             if speed is None:
-                st = rp.run_offline(sink, should_stop=lambda: bool(stopped))
+                overlap = {"auto": "auto", "on": "process", "off": False}[args.parallel]
+                st = rp.run_offline(sink, should_stop=lambda: bool(stopped), overlap=overlap)
             else:
                 mp = round(args.max_pause_ms * 1e6) if args.max_pause_ms > 0 else None
                 st = rp.run_paced(

@@ -131,20 +131,25 @@ FORK_MIN_BYTES = 4 << 20  # a log this big (~20 min at 1 kHz) parses in a child 
 
 def _fork_pays(rec: Recording) -> bool:
     """Whether `overlap="auto"` forks the parser: a big enough log, a second core for
-    this process, and no other thread (a forked child gets only the forking thread,
-    and any lock another one held stays held)."""
+    this process that is not busy with others, and no other thread (a forked child gets
+    only the forking thread, and any lock another one held stays held)."""
     if not hasattr(os, "fork") or threading.active_count() > 1:
         return False
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
-    if cores < 2:
-        return False
     try:
-        return os.path.getsize(rec.path) >= FORK_MIN_BYTES
+        big = os.path.getsize(rec.path) >= FORK_MIN_BYTES
     except (OSError, TypeError, ValueError):
         return False
+    # and a core to spare, on average over the last minute: with every core busy the
+    # child only took time from the pipeline (2-core VM at load 3: 2.1 s against 1.7 s)
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = 0.0
+    return big and cores >= 2 and load < cores - 0.5
 
 
 def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: str) -> bool:
@@ -685,8 +690,9 @@ class Replayer:
         the sink. True or "thread": in a second thread; zlib and numpy release the GIL but
         the parser's per-line Python does not, so it took 1.1-1.6x the wall time of one
         thread (bench/results/replay.md). "auto" (the default): "process" for a log of
-        `FORK_MIN_BYTES` or more when the process has a second core and no other thread
-        (forking with threads can copy a lock held), else False. The pipeline sees the
+        `FORK_MIN_BYTES` or more when the process has a second core that the load average
+        says is free and no other thread (forking with threads can copy a lock held),
+        else False. The pipeline sees the
         same segments in the same order either way: the poses are bit for bit those of
         `overlap=False`, and errors and read stats come at the same place."""
         st = self.stats
