@@ -313,7 +313,7 @@ import resource, sys, time
 from trackballd.controller import PipelineConfig
 from trackballd.devices.formats.replay import open_recording
 from trackballd.record.replayer import MemorySink, Replayer
-mode = {"0": False, "thread": "thread"}[sys.argv[2]]
+mode = {"0": False, "thread": "thread", "process": "process"}[sys.argv[2]]
 cfg = PipelineConfig()
 t0, c0 = time.perf_counter(), time.process_time()
 Replayer(open_recording(sys.argv[1]), cfg).run_offline(MemorySink(), overlap=mode)
@@ -336,41 +336,85 @@ def _e2e_process(log: Path, mode: bool | str) -> tuple[float, float]:
     return wall, cpu
 
 
+_STARTUP = (
+    "import trackballd.cli.main, trackballd.cli.record_cmds, trackballd.record.replayer, "
+    "trackballd.devices.formats.replay"
+)
+
+
+def _startup() -> float:
+    """Wall seconds of a fresh Python importing what `trackballd replay` imports."""
+    import subprocess
+    import sys
+
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", _STARTUP], check=True)
+    return time.perf_counter() - t0
+
+
 def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
     """An hour of 1 kHz input: its stages (`_stages`), then end to end: the replay with the
-    parser in its thread and in a second thread, and the real command line to .npz, to
-    JSON lines and with the feed engine."""
+    parser in this thread, a second thread and a forked child, and the real command line
+    to .npz (with its parser in a child and not), to JSON lines and with the feed
+    engine; and where the .npz command's time goes."""
     log = tmp / "hour.jsonl"
     write_log(log, synthesize(HOUR, seed=2), cfg)
     mb = os.path.getsize(log) / 1e6
     rows_b, n_poses, n_runs = _stages(log, cfg, tmp)
 
-    modes: list[bool | str] = [False, "thread"]
+    modes: list[bool | str] = [False, "thread", "process"]
     walls: dict[bool | str, list[tuple[float, float]]] = {m: [] for m in modes}
+    npz: dict[str, list[tuple[float, float, str]]] = {"off": [], "on": []}
+    starts: list[float] = []
+    loads: list[float] = []
     for _ in range(5):  # interleaved, so all see the same load
         for m in modes:
             walls[m].append(_e2e_process(log, m))
+        for k in npz:
+            npz[k].append(_cli_replay(log, tmp / "poses.npz", "--parallel", k))
+        starts.append(_startup())
+        loads.append(os.getloadavg()[0])
     w = {m: statistics.median(x for x, _ in v) for m, v in walls.items()}
     c = {m: statistics.median(y for _, y in v) for m, v in walls.items()}
+    wn = {k: statistics.median(x for x, _, _ in v) for k, v in npz.items()}
+    cn = {k: statistics.median(y for _, y, _ in v) for k, v in npz.items()}
+    own = {
+        k: statistics.median(float(line.split(" in ")[1].split(" s")[0]) for _, _, line in v)
+        for k, v in npz.items()
+    }
+    t_start = statistics.median(starts)
     w_seq = w[False]
     cli = {
-        "npz": _cli_replay(log, tmp / "poses.npz"),
         "jsonl": _cli_replay(log, tmp / "poses.jsonl"),
         "feed": _cli_replay(log, tmp / "feed.npz", "--engine", "feed"),
     }
-    load = os.getloadavg()[0]
     rows_e = [
-        ["run_offline, parser in this thread (default)", f"{w_seq:.2f} s",
-         f"{c[False]:.2f} s", "1.00x"],
+        ["run_offline, parser in this thread", f"{w_seq:.2f} s", f"{c[False]:.2f} s", "1.00x"],
         ['run_offline, parser in a second thread (`overlap="thread"`)',
          f"{w['thread']:.2f} s", f"{c['thread']:.2f} s", f"{w['thread'] / w_seq:.2f}x"],
+        ['run_offline, parser in a forked child (`overlap="process"`)',
+         f"{w['process']:.2f} s", f"{c['process']:.2f} s", f"{w['process'] / w_seq:.2f}x"],
         *[
-            [f"`trackballd replay --speed max --out {what}` (whole process)",
+            [f"`trackballd replay --speed max --out poses.npz --parallel {k}` (whole process)",
+             f"{wn[k]:.2f} s", f"{cn[k]:.2f} s", f"{wn[k] / w_seq:.2f}x"]
+            for k in ("off", "on")
+        ],
+        *[
+            [f"`trackballd replay --speed max --out {what}` (whole process, 1 run)",
              f"{cli[k][0]:.2f} s", f"{cli[k][1]:.2f} s", f"{cli[k][0] / w_seq:.2f}x"]
-            for k, what in (("npz", "poses.npz"), ("jsonl", "poses.jsonl"),
-                            ("feed", "poses.npz --engine feed"))
+            for k, what in (("jsonl", "poses.jsonl"), ("feed", "poses.npz --engine feed"))
         ],
     ]  # fmt: skip
+    rows_w = [
+        [
+            k,
+            f"{wn[k]:.2f} s",
+            f"{t_start:.2f} s",
+            f"{own[k]:.2f} s",
+            f"{wn[k] - t_start - own[k]:.2f} s",
+        ]
+        for k in ("off", "on")
+    ]
     return [
         "",
         "### Breakdown: an hour of 1 kHz input",
@@ -381,14 +425,23 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
         "",
         table(["stage", "CPU"], rows_b),
         "",
-        "End to end, same run, each in a fresh process: wall time and CPU time, median of 5 "
-        "interleaved (commands: 1 run each; their time includes starting Python and the "
-        "imports); load average "
-        f"{load:.1f} on {os.cpu_count()} cores, so a second thread finds a free "
-        "core only some of the time:",
+        "End to end, same run, each in a fresh process: wall time and CPU time (a forked "
+        "child's included), median of 5 interleaved (their time includes starting Python "
+        "and the imports); load average "
+        f"{min(loads):.1f}-{max(loads):.1f} (median {statistics.median(loads):.1f}) on "
+        f"{os.cpu_count()} cores, so a second thread or process finds a free core only "
+        "some of the time:",
         "",
         table(["what", "wall", "CPU", "x sequential"], rows_e),
         "",
+        "Where the .npz command's wall time goes (medians of the 5): starting Python and "
+        "the imports (a fresh `python -c` of the replay's imports), the command's own "
+        "clock (`run_offline`: parse and pipeline), and the rest (opening the log, "
+        "writing the .npz, exiting):",
+        "",
+        table(["--parallel", "whole", "start + imports", "run_offline", "rest"], rows_w),
+        "",
+        *[f"- npz --parallel {k}: {npz[k][-1][2]}" for k in npz],
         *[f"- {k}: {cli[k][2]}" for k in cli],
     ]
 
