@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -278,3 +279,28 @@ def test_cli_parallel_on_and_off_write_the_same_npz(tmp_path) -> None:
     for k, v in outs["off"].items():
         assert v.dtype == outs["on"][k].dtype and np.array_equal(v, outs["on"][k]), k
     assert len(outs["on"]["q"]) > 1000
+
+
+_DATA = Path(__file__).resolve().parents[1] / "data"
+_OTHERS = sorted(
+    [*_DATA.glob("hid/recordings/*.hid"), *_DATA.glob("evdev/*.evemu"),
+     *_DATA.glob("evdev/*.libinput.yaml"), *_DATA.glob("serial/*.serialrec")]
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("path", _OTHERS, ids=lambda p: p.name)
+def test_other_formats_replay_the_same_through_the_child(path) -> None:
+    # absolute, touch, status and button readings go through the pipe as log lines
+    from trackballd.cli.record_cmds import replay_config
+
+    rec = open_recording(path, skip_bad=True)
+    cfg, _ = replay_config(rec, None)
+    got = {}
+    for overlap in (False, "process"):
+        rec = open_recording(path, skip_bad=True)
+        sink = MemorySink()
+        st = Replayer(rec, cfg).run_offline(sink, overlap=overlap)
+        got[overlap] = (sink.columns, st.readings, st.skipped, st.bad_reports)
+    (c0, *s0), (c1, *s1) = got.values()
+    assert s1 == s0
+    assert compare_poses(c1, c0) == (0, None, "")

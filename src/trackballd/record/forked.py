@@ -12,7 +12,8 @@ parent every segment in order:
   waking the child through a pipe (non-blocking on the parent's side: a full pipe
   already holds a wake-up). Columns too big for a slot go through the message pipe.
 - everything else (records, errors, the lines skipped so far and the other read stats,
-  how far the parse has got) pickled through a pipe, in order.
+  how far the parse has got) as JSON through a pipe, in order (records as the log's
+  own lines: see `_FRAME`).
 
 The child ignores SIGINT (Ctrl-C reaches the whole process group: the parent decides
 when to stop, as with one process) and leaves with `os._exit` (it runs none of the
@@ -25,23 +26,25 @@ place in the order, after the segments before it, as with one process.
 from __future__ import annotations
 
 import contextlib
+import json
 import mmap
 import os
-import pickle
 import signal
+import struct
 from collections.abc import Callable, Iterator
 from typing import IO, Any
 
 import numpy as np
 
-from ..devices.formats.logfile import PoseBlock, PoseRecord
+from .. import errors
+from ..devices.formats.logfile import PoseBlock, PoseRecord, decode_line, encode
 from ..devices.formats.replay import ReadStats
 from ..errors import RecordingError
 
 SLOTS = 8  # segments the child may be ahead of the parent (bounds memory, as _AHEAD)
 SLOT_BYTES = 4 << 20  # (7, 74898) int64: a segment of max_run = 1 << 16 readings fits
 _HEADER = 64  # the shared header: slots released so far (uint64)
-_ITEMS = 256  # records pickled together (one message)
+_ITEMS = 256  # records sent together (one message)
 
 _ROWS = "rows"  # the Replayer's segment kinds
 _ITEM = "item"
@@ -58,17 +61,38 @@ class PoseCount:
     def __len__(self) -> int:
         return self.n
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (PoseCount, (self.n,))
+
+# A message: its sizes (struct _FRAME: the JSON part, the binary part), then a JSON object
+# {"k": kind, ..., "f": fraction, "s": [base, new skipped lines], "b": bad reports,
+# "fb": the first bad report}, then the binary part (reading columns, a pose block's
+# bytes). Records go as the log's own lines (`logfile.encode`, whose floats round-trip
+# bit for bit; `decode_line` reads them back): no serialised Python objects, nothing a
+# reader of the pipe could be made to run.
+_FRAME = struct.Struct("<QQ")
 
 
-def _error(e: BaseException) -> BaseException:
-    """`e` if it survives pickling, else a RecordingError saying what it was."""
-    try:
-        pickle.loads(pickle.dumps(e))
-    except Exception:  # anything unpicklable: its type and text still reach the user
-        return RecordingError(f"the parser failed: {type(e).__name__}: {e}")
-    return e
+def _error_json(e: BaseException) -> dict[str, Any]:
+    """What the parent needs to raise `e` again: its class (ours, or OSError), its text and
+    its plain attributes (a LogFormatError's path and line)."""
+    attrs = {k: v for k, v in vars(e).items() if v is None or isinstance(v, str | int | float)}
+    d: dict[str, Any] = {"t": type(e).__name__, "m": str(e), "a": attrs}
+    if isinstance(e, OSError):
+        d["os"] = [e.errno, e.strerror, e.filename]
+    return d
+
+
+def _error_from(d: dict[str, Any]) -> BaseException:
+    cls = getattr(errors, str(d.get("t")), None)
+    if isinstance(cls, type) and issubclass(cls, errors.TrackballdError):
+        e = cls.__new__(cls)
+        Exception.__init__(e, d["m"])
+        for k, v in d["a"].items():
+            setattr(e, k, v)
+        return e
+    if "os" in d:
+        errno, strerror, filename = d["os"]
+        return OSError(errno, strerror, filename) if errno is not None else OSError(d["m"])
+    return RecordingError(f"the parser failed: {d['t']}: {d['m']}")
 
 
 def _child(
@@ -82,37 +106,52 @@ def _child(
 ) -> None:
     released = np.frombuffer(ring, np.uint64, 1, 0)
     slot = 0  # slots used so far
-    items: list[tuple[str, Any, Any]] = []
+    items: list[tuple[int, str]] = []
     # the skipped lines the parent has: the list it had at the fork, until the reader
     # starts a new one (a log's reader does, and fills it as it skips)
     have: list[Any] = [stats.skipped, len(stats.skipped)]
 
-    def send(msg: tuple[Any, ...]) -> None:
+    def send(msg: dict[str, Any], data: Any = b"") -> None:
         sk = stats.skipped
         base = have[1] if sk is have[0] else 0
         have[:] = [sk, len(sk)]
-        delta = (base, sk[base:], stats.bad_reports, stats.first_bad_report)
-        pickle.dump((*msg, fraction(), delta), out, pickle.HIGHEST_PROTOCOL)
+        msg.update(f=fraction(), s=[base, sk[base:]], b=stats.bad_reports)
+        msg["fb"] = stats.first_bad_report
+        head = json.dumps(msg, separators=(",", ":")).encode()
+        view = memoryview(data).cast("B")
+        out.write(_FRAME.pack(len(head), len(view)) + head)
+        if len(view):
+            out.write(view)
 
     def flush_items() -> None:
         if items:
-            send(("items", items))
+            send({"k": "items", "i": items})
             items.clear()
 
     try:
         for kind, a, b in segments:
             if kind is not _ROWS:
-                if not keep_recorded and type(b) in (PoseBlock, PoseRecord):
-                    b = PoseCount(len(b) if type(b) is PoseBlock else 1)
-                items.append((kind, a, b))
+                tp = type(b)
+                if tp is PoseBlock:
+                    flush_items()
+                    if keep_recorded:
+                        send({"k": "poses", "l": a, "d": b.device_id}, b.raw)
+                    else:
+                        send({"k": "count", "l": a, "n": len(b)})
+                    continue
+                if tp is PoseRecord and not keep_recorded:
+                    flush_items()
+                    send({"k": "count", "l": a, "n": 1})
+                    continue
+                items.append((a, encode(b)))
                 if len(items) >= _ITEMS:
                     flush_items()
                 continue
             flush_items()
-            cols: np.ndarray[Any, Any] = b
+            cols: np.ndarray[Any, Any] = np.ascontiguousarray(b, np.int64)
             n = cols.shape[1]
             if cols.nbytes > SLOT_BYTES:
-                send(("rowsb", a, cols))
+                send({"k": "rowsb", "d": a, "n": n}, cols)
                 continue
             while slot - int(released[0]) >= SLOTS:
                 out.flush()  # the parent may be waiting for what is buffered
@@ -122,15 +161,15 @@ def _child(
             view = np.frombuffer(ring, np.int64, 7 * n, off).reshape(7, n)
             np.copyto(view, cols)
             del view
-            send(("rows", a, slot % SLOTS, n))
+            send({"k": "rows", "d": a, "slot": slot % SLOTS, "n": n})
             slot += 1
             out.flush()
         flush_items()
-        send(("end", stats.records))
+        send({"k": "end", "r": stats.records})
     except BaseException as e:  # handed to the parent, raised there in order
         with contextlib.suppress(BaseException):  # the parent is gone: nothing to tell
             flush_items()
-            send(("err", _error(e), stats.records))
+            send({"k": "err", "e": _error_json(e), "r": stats.records})
     finally:
         with contextlib.suppress(BaseException):
             out.flush()
@@ -211,36 +250,47 @@ class ForkedSegments:
             self._receive()
         return self._pending.pop()
 
-    def _receive(self) -> None:
-        try:
-            msg = pickle.load(self._in)
-        except EOFError:
+    def _read(self, n: int) -> bytes:
+        data = self._in.read(n) if n else b""
+        if len(data) != n:
             self._done = True
             status = self._reap()
-            raise RecordingError(f"the parser process ended without finishing ({status})") from None
-        kind = msg[0]
-        self._fraction = msg[-2]
-        base, skipped, bad, first_bad = msg[-1]
+            raise RecordingError(f"the parser process ended without finishing ({status})")
+        return data
+
+    def _receive(self) -> None:
+        hl, bl = _FRAME.unpack(self._read(_FRAME.size))
+        msg = json.loads(self._read(hl))
+        data = self._read(bl)
+        kind = msg["k"]
+        self._fraction = msg["f"]
+        base, skipped = msg["s"]
         st = self.stats
         del st.skipped[base:]
-        st.skipped += skipped
-        st.bad_reports, st.first_bad_report = bad, first_bad
+        st.skipped += [(int(line), str(why)) for line, why in skipped]
+        st.bad_reports, st.first_bad_report = msg["b"], msg["fb"]
         if kind == "rows":
-            _, dev, slot, n = msg[:4]
-            off = _HEADER + slot * SLOT_BYTES
+            n = msg["n"]
+            off = _HEADER + msg["slot"] * SLOT_BYTES
             cols = np.frombuffer(self._ring, np.int64, 7 * n, off).reshape(7, n)
-            self._pending.append((_ROWS, dev, cols))
+            self._pending.append((_ROWS, msg["d"], cols))
             self._held = True
         elif kind == "rowsb":
-            self._pending.append((_ROWS, msg[1], msg[2]))
+            cols = np.frombuffer(data, np.int64).reshape(7, msg["n"])
+            self._pending.append((_ROWS, msg["d"], cols))
         elif kind == "items":
-            self._pending.extend(reversed(msg[1]))
+            got = [(_ITEM, line, decode_line(text)) for line, text in msg["i"]]
+            self._pending.extend(reversed(got))
+        elif kind == "poses":
+            self._pending.append((_ITEM, msg["l"], PoseBlock(msg["d"], data)))
+        elif kind == "count":
+            self._pending.append((_ITEM, msg["l"], PoseCount(msg["n"])))
         else:
             self._done = True
-            st.records = msg[-3]
+            st.records = msg["r"]
             self.close()
             if kind == "err":
-                raise msg[1]
+                raise _error_from(msg["e"])
 
     def _reap(self) -> str:
         pid, self.pid = self.pid, None
