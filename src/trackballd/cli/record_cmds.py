@@ -331,7 +331,10 @@ def run_replay(args: argparse.Namespace) -> int:
     try:
         with _stop_on_signals(lambda: None) as stopped:
             if speed is None:
-                overlap = {"auto": "auto", "on": "process", "off": False}[args.parallel]
+                par = args.parallel
+                overlap: bool | str = (
+                    False if par == "off" else "process" if par == "on" else "auto"
+                )
                 st = rp.run_offline(sink, should_stop=lambda: bool(stopped), overlap=overlap)
             else:
                 mp = round(args.max_pause_ms * 1e6) if args.max_pause_ms > 0 else None

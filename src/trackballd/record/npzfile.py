@@ -93,7 +93,7 @@ def write_npz(path: str | os.PathLike[str], members: dict[str, list[NDArray[Any]
         for k, (head, parts) in enumerate(zip(heads, datas, strict=True)):
             c = zlib.crc32(head)
             for p in parts:
-                c = zlib.crc32(memoryview(p).cast("B"), c)
+                c = zlib.crc32(p.data.cast("B"), c)
             crcs[k] = c
             ready[k].set()
 
