@@ -55,3 +55,20 @@ def test_offline_replay_stops_when_asked(tmp_path) -> None:
     rec = open_recording(log)
     st = Replayer(rec, PipelineConfig()).run_offline(MemorySink(), should_stop=lambda: True)
     assert 0 < st.readings < 600
+
+
+def test_replay_leaves_without_teardown_but_with_everything_written(tmp_path) -> None:
+    # `replay` ends the process at once (main._exit_now): the pose lines in stdout's
+    # buffer, the summary on stderr and the exit status must all still get out
+    log = tmp_path / "long.jsonl"
+    _long_drag(log)
+    p = subprocess.run(
+        [sys.executable, "-m", "trackballd", "replay", str(log), "--speed", "max",
+         "--check"],
+        capture_output=True, text=True, env=cli_env(tmp_path), timeout=60,
+    )  # fmt: skip
+    lines = p.stdout.splitlines()
+    assert len(lines) == 600 and all(x.startswith('{"seq"') for x in lines)
+    assert "replayed 600 readings" in p.stderr and "Traceback" not in p.stderr
+    assert p.returncode == 1  # --check: the log holds no poses to compare with
+    assert "holds no poses" in p.stderr

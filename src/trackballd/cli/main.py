@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -155,6 +156,20 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
     )
 
 
+def _exit_now(code: int) -> None:
+    """End the process without the interpreter's teardown, for a command that has closed
+    what it wrote (`args.exit_now`; the real program only, `argv` None: an in-process
+    caller gets its return). The teardown frees every object one by one, ~30 ms after an
+    hour's replay (its poses, numpy); logging, stdout and stderr are flushed first, and a
+    failing flush raises here as at any exit (a closed pipe: handled as in `_main`)."""
+    import logging
+
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _main(argv)
@@ -173,7 +188,10 @@ def _main(argv: Sequence[str] | None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(func(args) or 0)
+        code = int(func(args) or 0)
+        if argv is None and getattr(args, "exit_now", False):
+            _exit_now(code)
+        return code
     except TrackballdError as e:
         print(f"trackballd {args.command}: error: {e}", file=sys.stderr)
         return 2

@@ -299,6 +299,9 @@ def run_replay(args: argparse.Namespace) -> int:
         raise ConfigError(f"--speed: {e}") from None
     if args.max_pause_ms < 0:
         raise ConfigError("--max-pause-ms must be >= 0")
+    # every file is closed and stdout flushed before the command returns: no need for the
+    # interpreter to free an hour's poses one array at a time (main._exit_now)
+    args.exit_now = True
     if args.speed is None:
         speed = None if args.out is not None else 1.0
     rec = open_recording(args.log, skip_bad=args.skip_bad)
