@@ -24,10 +24,11 @@ a different order), at millions of readings per second:
   operations in one loop on floats (each start rotation is the normalised
   product of the one before: sequential, and normalisation does not associate,
   so there is no exact parallel scan). (3) The sphere mapping, the quaternions
-  and the composition with each segment's start rotation over the whole span,
-  the segments' values repeated from one table. Python is per crossing (about
-  2 us of float arithmetic on this VM, most of what is left of the time on a
-  fast spin), numpy per span and per reading.
+  and the composition with each segment's start rotation, the segments' values
+  repeated from one table, for all of a chunk's free drag spans at once
+  (`_free_poses`). Python is per crossing (about 2 us of float arithmetic on
+  this VM, most of what is left of the time on a fast spin), numpy per chunk
+  and per reading.
 - Rolling drags multiply per-reading rotations: a blocked parallel prefix
   product (Python loops over the block length only).
 """
