@@ -304,3 +304,16 @@ def test_other_formats_replay_the_same_through_the_child(path) -> None:
     (c0, *s0), (c1, *s1) = got.values()
     assert s1 == s0
     assert compare_poses(c1, c0) == (0, None, "")
+
+
+def test_without_a_process_to_spare_it_parses_in_this_one(tmp_path, monkeypatch) -> None:
+    cfg = PipelineConfig()
+    path = _log(tmp_path, cfg)
+    ref, _, _ = _replay(path, cfg, False)
+
+    def no_fork() -> int:
+        raise BlockingIOError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(os, "fork", no_fork)
+    got, st, _ = _replay(path, cfg, "process")
+    assert compare_poses(got, ref) == (0, None, "") and st.readings > 1000

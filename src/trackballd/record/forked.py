@@ -178,7 +178,8 @@ def _child(
 class ForkedSegments:
     """`segments()` run in a forked child; iterate for its values, in order; `close()`
     (or the end, or an error) ends the child. `fraction()`: how far the child's parse has
-    got (for progress). The read stats come into `stats` with every message."""
+    got (for progress). The read stats come into `stats` with every message. `keep`: send
+    recorded poses (for --check), else only how many there were."""
 
     def __init__(
         self,
@@ -186,7 +187,7 @@ class ForkedSegments:
         stats: ReadStats,
         fraction: Callable[[], float],
         *,
-        keep_recorded: bool = True,
+        keep: bool = True,
     ) -> None:
         self.stats = stats
         self._fraction = 0.0
@@ -211,7 +212,7 @@ class ForkedSegments:
                 os.close(r)
                 os.close(ww)
                 with os.fdopen(w, "wb", buffering=1 << 16) as out:
-                    _child(segments(), stats, fraction, out, wr, self._ring, keep_recorded)
+                    _child(segments(), stats, fraction, out, wr, self._ring, keep)
             except BaseException:
                 code = 1
             finally:

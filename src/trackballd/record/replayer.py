@@ -701,13 +701,17 @@ class Replayer:
         progress = self.progress
         mode = self._overlap(overlap)
         fraction = rec.fraction
-        segments: Iterator[tuple[str, Any, Any]]
+        segments: Iterator[tuple[str, Any, Any]] | None = None
         if mode == "process":
-            forked = ForkedSegments(
-                self._segments, rec.stats, rec.fraction, keep_recorded=self.recorded is not None
-            )
-            segments, fraction = forked, forked.fraction
-        else:
+            try:
+                forked = ForkedSegments(
+                    self._segments, rec.stats, rec.fraction, keep=self.recorded is not None
+                )
+            except OSError as e:  # no process to spare (EAGAIN, ENOMEM): parse here
+                log.info("replay: parsing in this process (%s)", e)
+            else:
+                segments, fraction = forked, forked.fraction
+        if segments is None:
             segments = self._segments(should_stop)
             if mode == "thread":
                 segments = _overlapped(segments)
