@@ -204,7 +204,7 @@ def test_auto_forks_for_a_big_log_with_a_core_to_spare(tmp_path, monkeypatch) ->
     assert Replayer(small, cfg)._overlap("auto") == ""  # too small to pay
     monkeypatch.setattr(replayer, "FORK_MIN_BYTES", 1)
     assert Replayer(small, cfg)._overlap("auto") == "process"
-    monkeypatch.setattr(os, "getloadavg", lambda: (1.7, 0.2, 0.2))  # both cores busy
+    monkeypatch.setattr(os, "getloadavg", lambda: (2.3, 0.2, 0.2))  # both cores busy
     assert Replayer(small, cfg)._overlap("auto") == ""
     monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.2, 0.2))
     monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0})  # one core

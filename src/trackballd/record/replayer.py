@@ -131,8 +131,8 @@ FORK_MIN_BYTES = 4 << 20  # a log this big (~20 min at 1 kHz) parses in a child 
 
 def _fork_pays(rec: Recording) -> bool:
     """Whether `overlap="auto"` forks the parser: a big enough log, a second core for
-    this process that is not busy with others, and no other thread (a forked child gets
-    only the forking thread, and any lock another one held stays held)."""
+    this process, cores not all busy with others, and no other thread (a forked child
+    gets only the forking thread, and any lock another one held stays held)."""
     if not hasattr(os, "fork") or threading.active_count() > 1:
         return False
     try:
@@ -143,13 +143,14 @@ def _fork_pays(rec: Recording) -> bool:
         big = os.path.getsize(rec.path) >= FORK_MIN_BYTES
     except (OSError, TypeError, ValueError):
         return False
-    # and a core to spare, on average over the last minute: with every core busy the
-    # child only took time from the pipeline (2-core VM at load 3: 2.1 s against 1.7 s)
+    # and the cores not all busy with others over the last minute: on this 2-core VM the
+    # child paid at load 1.1 (0.93 s against 1.27 s) and 1.8 (1.62 s against 1.79 s),
+    # and only took time from the pipeline at 3.3 (2.10 s against 1.86 s)
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):
         load = 0.0
-    return big and cores >= 2 and load < cores - 0.5
+    return big and cores >= 2 and load < cores
 
 
 def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: str) -> bool:
@@ -690,11 +691,11 @@ class Replayer:
         the sink. True or "thread": in a second thread; zlib and numpy release the GIL but
         the parser's per-line Python does not, so it took 1.1-1.6x the wall time of one
         thread (bench/results/replay.md). "auto" (the default): "process" for a log of
-        `FORK_MIN_BYTES` or more when the process has a second core that the load average
-        says is free and no other thread (forking with threads can copy a lock held),
-        else False. The pipeline sees the
-        same segments in the same order either way: the poses are bit for bit those of
-        `overlap=False`, and errors and read stats come at the same place."""
+        `FORK_MIN_BYTES` or more when the process has two cores or more, the load average
+        is below their number, and no other thread runs (forking with threads can copy a
+        lock held), else False. The pipeline sees the same segments in the same order
+        either way: the poses are bit for bit those of `overlap=False`, and errors and
+        read stats come at the same place."""
         st = self.stats
         t0 = time.perf_counter()
         rec = self.recording
