@@ -577,5 +577,77 @@ def run() -> str:
     )
 
 
+def against(other: str, n: int = 7) -> str:
+    """The whole `trackballd replay HOUR --speed max --out X.npz` of this tree (with
+    `--parallel off`, `on` and `auto`) beside the command `other` (another checkout's
+    `.venv/bin/trackballd`), fresh processes, interleaved (the order reversed every
+    round), median of `n`; the .npz files compared array by array."""
+    import resource
+    import subprocess
+    import sys
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_replay_vs_"))
+    log = tmp / "hour.jsonl"
+    write_log(log, synthesize(HOUR, seed=2), PipelineConfig())
+    script = Path(sys.executable).parent / "trackballd"  # the console script, as `other`
+    this = [str(script)] if script.exists() else [sys.executable, "-m", "trackballd.cli.main"]
+    cmds = {"other": ([other], []), **{k: (this, ["--parallel", k]) for k in ("off", "on", "auto")}}
+    res: dict[str, list[tuple[float, float]]] = {k: [] for k in cmds}
+    loads = []
+    order = list(cmds)
+
+    def cpu() -> float:
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return r.ru_utime + r.ru_stime
+
+    for i in range(n):
+        for k in order if i % 2 == 0 else order[::-1]:
+            exe, extra = cmds[k]
+            c0, t0 = cpu(), time.perf_counter()
+            subprocess.run(
+                [*exe, "replay", str(log), "--speed", "max", "--out", str(tmp / f"{k}.npz"),
+                 "--no-progress", *extra],
+                capture_output=True, check=True,
+            )  # fmt: skip
+            res[k].append((time.perf_counter() - t0, cpu() - c0))
+            loads.append(os.getloadavg()[0])
+    same = {}
+    with np.load(tmp / "other.npz") as ref:
+        for k in ("off", "on", "auto"):
+            with np.load(tmp / f"{k}.npz") as got:
+                same[k] = list(got.keys()) == list(ref.keys()) and all(
+                    got[a].dtype == ref[a].dtype and np.array_equal(got[a], ref[a]) for a in ref
+                )
+    for p in tmp.iterdir():
+        p.unlink()
+    tmp.rmdir()
+    rows = [
+        [
+            f"`{other}`" if k == "other" else f"this tree, `--parallel {k}`",
+            f"{statistics.median(w for w, _ in v):.2f} s",
+            f"{min(w for w, _ in v):.2f}-{max(w for w, _ in v):.2f} s",
+            f"{statistics.median(c for _, c in v):.2f} s",
+            "" if k == "other" else ("yes" if same[k] else "NO"),
+        ]
+        for k, v in res.items()
+    ]
+    return "\n".join(
+        [
+            f"An hour of 1 kHz input, `trackballd replay --speed max --out x.npz` whole, "
+            f"fresh processes, interleaved, median of {n}; load average "
+            f"{min(loads):.1f}-{max(loads):.1f} (median {statistics.median(loads):.1f}) on "
+            f"{os.cpu_count()} cores:",
+            "",
+            table(["command", "wall", "range", "CPU", "poses bit-identical"], rows),
+        ]
+    )
+
+
 if __name__ == "__main__":
-    print(run())
+    import sys
+
+    if sys.argv[1:2] == ["--against"]:
+        # python -m bench.bench_replay --against ../main/.venv/bin/trackballd
+        print(against(sys.argv[2]))
+    else:
+        print(run())
