@@ -43,7 +43,6 @@ import os
 import queue
 import threading
 import time
-import zipfile
 from bisect import bisect_left
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
@@ -51,7 +50,6 @@ from itertools import accumulate
 from typing import IO, Any, Protocol, TypeVar
 
 import numpy as np
-from numpy.lib import format as npformat
 from numpy.typing import NDArray
 
 from ..controller import Pipeline, PipelineConfig, Pose, PoseBatch, RelativeBatch
@@ -67,6 +65,8 @@ from ..devices.formats.logfile import (
 from ..devices.formats.replay import Pacer, Recording
 from ..devices.readings import RelativeMotion
 from ..errors import LogFormatError, RecordingError, TrackballdError
+from .forked import ForkedSegments, PoseCount
+from .npzfile import write_npz
 from .recorder import apply_control
 
 log = logging.getLogger(__name__)
@@ -124,6 +124,33 @@ def _overlapped(gen: Iterator[T]) -> Generator[T, None, None]:
     finally:
         stop.set()
         th.join()
+
+
+FORK_MIN_BYTES = 4 << 20  # a log this big (~20 min at 1 kHz) parses in a child by default
+
+
+def _fork_pays(rec: Recording) -> bool:
+    """Whether `overlap="auto"` forks the parser: a big enough log, a second core for
+    this process, cores not all busy with others, and no other thread (a forked child
+    gets only the forking thread, and any lock another one held stays held)."""
+    if not hasattr(os, "fork") or threading.active_count() > 1:
+        return False
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    try:
+        big = os.path.getsize(rec.path) >= FORK_MIN_BYTES
+    except (OSError, TypeError, ValueError):
+        return False
+    # and the cores not all busy with others over the last minute: on this 2-core VM the
+    # child paid at load 1.1 (0.93 s against 1.27 s) and 1.8 (1.62 s against 1.79 s),
+    # and only took time from the pipeline at 3.3 (2.10 s against 1.86 s)
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        load = 0.0
+    return big and cores >= 2 and load < cores
 
 
 def batch_is_exact(config: PipelineConfig, initial: PipelineConfig, device_id: str) -> bool:
@@ -383,32 +410,17 @@ class NpzPoseSink(MemorySink):
         self.path = path
 
     def close(self) -> None:
+        # what np.savez writes, each column streamed from its chunks (npzfile.py)
         cols = self.columns
+        members = {"devices": [np.array(cols.devices, dtype=str)]}
+        if cols.n:
+            members.update(cols.chunks())
+        else:
+            members.update({k: [v] for k, v in cols.arrays().items()})
         try:
-            with open(self.path, "wb") as f:
-                if not cols.n:
-                    np.savez(f, devices=np.array(cols.devices, dtype=str), **cols.arrays())  # type: ignore[arg-type]
-                    return
-                # what np.savez writes (the same members, in the same order, .npy format
-                # 1.0, stored), but each column streamed from its chunks: joining them
-                # first would copy every pose once more (~10 % of an hour's replay)
-                with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
-                    _npy_member(z, "devices", [np.array(cols.devices, dtype=str)])
-                    for key, parts in cols.chunks().items():
-                        _npy_member(z, key, parts)
+            write_npz(self.path, members)
         except OSError as e:
             raise RecordingError(f"cannot write {self.path}: {e.strerror}") from None
-
-
-def _npy_member(z: zipfile.ZipFile, key: str, parts: list[NDArray[Any]]) -> None:
-    """One .npy member of an .npz: the arrays `parts` joined along their first axis."""
-    dtype = parts[0].dtype
-    shape = (sum(len(p) for p in parts), *parts[0].shape[1:])
-    header = {"descr": npformat.dtype_to_descr(dtype), "fortran_order": False, "shape": shape}
-    with z.open(key + ".npy", "w", force_zip64=True) as fid:
-        npformat.write_array_header_1_0(fid, header)
-        for p in parts:
-            fid.write(np.ascontiguousarray(p, dtype).data)
 
 
 class TeeSink:
@@ -651,32 +663,59 @@ class Replayer:
         if (r := rows()) is not None:
             yield _ROWS, run_dev, r
 
+    def _overlap(self, overlap: bool | str) -> str:
+        """The parser's place: "" (this thread), "thread" or "process" (see run_offline)."""
+        if overlap not in (False, True, "thread", "process", "auto"):
+            raise ValueError(
+                f"overlap must be True, False, 'thread', 'process' or 'auto', got {overlap!r}"
+            )
+        if overlap == "auto":
+            return "process" if _fork_pays(self.recording) else ""
+        if overlap == "process" and not hasattr(os, "fork"):
+            return ""
+        return "thread" if overlap is True else overlap or ""
+
     def run_offline(
         self,
         sink: PoseSink,
         *,
         should_stop: Callable[[], bool] = lambda: False,
-        overlap: bool | str = False,
+        overlap: bool | str = "auto",
     ) -> ReplayStats:
         """Every record as fast as possible; poses to `sink` (closed by the caller).
         `should_stop` is asked after every run and every 256 other records (Ctrl-C ends
         the replay early).
 
-        `overlap` (True or "thread"): parse in a second thread while this one feeds the
-        pipeline and the sink. zlib and numpy release the GIL but the parser's per-line
-        Python does not: an hour took 1.1-1.3x the wall time of one thread, with or
-        without a free second core (bench/results/replay.md), so it is off by default.
-        The pipeline sees the same segments in the same order either way: the poses are
-        bit for bit those of `overlap=False`."""
+        `overlap`: where the parser runs. False: in this thread. "process": in a forked
+        child (`forked.py`), on another core, while this thread feeds the pipeline and
+        the sink. True or "thread": in a second thread; zlib and numpy release the GIL but
+        the parser's per-line Python does not, so it took 1.1-1.6x the wall time of one
+        thread (bench/results/replay.md). "auto" (the default): "process" for a log of
+        `FORK_MIN_BYTES` or more when the process has two cores or more, the load average
+        is below their number, and no other thread runs (forking with threads can copy a
+        lock held), else False. The pipeline sees the same segments in the same order
+        either way: the poses are bit for bit those of `overlap=False`, and errors and
+        read stats come at the same place."""
         st = self.stats
         t0 = time.perf_counter()
         rec = self.recording
         progress = self.progress
-        if overlap not in (False, True, "thread"):
-            raise ValueError(f"overlap must be True, False or 'thread', got {overlap!r}")
-        segments: Iterator[tuple[str, Any, Any]] = self._segments(should_stop)
-        if overlap:
-            segments = _overlapped(segments)
+        mode = self._overlap(overlap)
+        fraction = rec.fraction
+        segments: Iterator[tuple[str, Any, Any]] | None = None
+        if mode == "process":
+            try:
+                forked = ForkedSegments(
+                    self._segments, rec.stats, rec.fraction, keep=self.recorded is not None
+                )
+            except OSError as e:  # no process to spare (EAGAIN, ENOMEM): parse here
+                log.info("replay: parsing in this process (%s)", e)
+            else:
+                segments, fraction = forked, forked.fraction
+        if segments is None:
+            segments = self._segments(should_stop)
+            if mode == "thread":
+                segments = _overlapped(segments)
         try:
             for k, (kind, a, b) in enumerate(segments, 1):
                 if kind is _ROWS:
@@ -685,6 +724,8 @@ class Replayer:
                     tp = type(b)
                     if tp is PoseBlock or tp is PoseRecord:
                         self._recorded(b)
+                    elif tp is PoseCount:
+                        st.recorded_poses += b.n
                     elif tp is ControlRecord:
                         self._control(b, sink, a)
                     else:
@@ -695,7 +736,7 @@ class Replayer:
                         sink.add_poses(poses)
                 if kind is _ROWS or k & 255 == 0:
                     if progress is not None:
-                        progress(rec.fraction(), st.readings)
+                        progress(fraction(), st.readings)
                     if should_stop():
                         break
         finally:
