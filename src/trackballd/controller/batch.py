@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from ..devices.readings import RelativeMotion
 from ..geometry import Quat, RigTForm
 from .inertia import WINDOW_NS
-from .manipulator import _matrix
+from .manipulator import _free_rbt, _matrix
 from .pose import EYE_TARGET, Pose
 from .sphere import sphere_point
 
@@ -755,53 +755,11 @@ def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int,
 
 
 def _set_last_free(pl: Pipeline, d: _Drag, dev: _Dev) -> None:
-    """The manipulator's pose after a free drag's span: feed's `_step_free` at the cursor
-    the span left (`dev.ox`, `dev.oy`), operation for operation as `_free_quats` does
-    them, so it is the span's last row to the bit."""
-    sqrt = math.sqrt
-    ox, oy, r2 = dev.ox, dev.oy, d.r2
-    rho2 = ox * ox + oy * oy
-    if d.hyper:
-        if rho2 <= 0.5 * r2:
-            e = r2 - rho2
-            z = sqrt(e if e > 0.0 else 0.0)
-        else:
-            z = 0.5 * r2 / sqrt(rho2)
-        nn = 1.0 / sqrt(z * z + rho2)
-        vx = ox * nn
-        vy = oy * nn
-        vz = z * nn
-    else:
-        k = d.inv_r
-        vx = ox * k
-        vy = oy * k
-        e = r2 - rho2
-        vz = (sqrt(e) if e >= 0.0 else math.nan) * k
-    if d.mode == "trackball":
-        hz = vz + 1.0
-        nn = 1.0 / sqrt(vx * vx + vy * vy + hz * hz)
-        mw = hz * nn
-        mx = -vy * nn
-        my = vx * nn
-    else:
-        mw = vz
-        mx = -vy
-        my = vx
-    m = d.m9
-    wx = m[0] * mx + m[1] * my
-    wy = m[3] * mx + m[4] * my
-    wz = m[6] * mx + m[7] * my
-    bw, bx, by, bz = d.b
-    q = (
-        mw * bw - wx * bx - wy * by - wz * bz,
-        mw * bx + bw * wx + wy * bz - wz * by,
-        mw * by + bw * wy + wz * bx - wx * bz,
-        mw * bz + bw * wz + wx * by - wy * bx,
-    )
-    t0 = d.t0
-    pl._m._set_pose(
-        d.target, _new(RigTForm, ((float(t0[0]), float(t0[1]), float(t0[2])), _new(Quat, q)))
-    )
+    """The manipulator's pose after a free drag's span: feed's own arithmetic
+    (`_free_rbt`) at the cursor the span left (`dev.ox`, `dev.oy`), so it is the span's
+    last row to the bit."""
+    ox, oy = dev.ox, dev.oy
+    pl._m._set_pose(d.target, _free_rbt(d, ox, oy, ox * ox + oy * oy))
 
 
 def _free_poses(out: _Out, run: _Run) -> None:

@@ -57,6 +57,7 @@ from .manipulator import (
     Action,
     Manipulator,
     _Drag,
+    _free_rbt,
     _matrix,
     do_m_to_o_wrt_a,
     make_mixed_frame,
@@ -1519,55 +1520,6 @@ class Pipeline:
         if action == "redo":
             return self.redo()
         raise ValueError(f"action must be one of {', '.join(NAV_ACTIONS)}, got {action!r}")
-
-
-def _free_rbt(d: _Drag, ox: float, oy: float, rho2: float) -> RigTForm:
-    """The pose of a free relative drag whose cursor is at (ox, oy), rho2 = ox^2 + oy^2 <=
-    d.r2 (inside the sphere): the anchor of a relative drag is always the centre,
-    v1 = (0, 0, 1). Pure, so `Pipeline.newest` gets the bits `_step_free` gets."""
-    r2 = d.r2
-    if d.hyper:
-        z = math.sqrt(r2 - rho2) if rho2 <= 0.5 * r2 else 0.5 * r2 / math.sqrt(rho2)
-        n = 1.0 / math.sqrt(rho2 + z * z)
-        vx = ox * n
-        vy = oy * n
-        vz = z * n
-    else:
-        k = d.inv_r
-        vx = ox * k
-        vy = oy * k
-        vz = math.sqrt(r2 - rho2) * k
-    if d.mode == "trackball":
-        # half-way vector h = normalize(v + z): M = [z . h, z x h]
-        hz = vz + 1.0
-        n = 1.0 / math.sqrt(vx * vx + vy * vy + hz * hz)
-        mw = hz * n
-        mx = -vy * n
-        my = vx * n
-    else:
-        mw = vz
-        mx = -vy
-        my = vx
-    m = d.m9
-    wx = m[0] * mx + m[1] * my
-    wy = m[3] * mx + m[4] * my
-    wz = m[6] * mx + m[7] * my
-    bw, bx, by, bz = d.b
-    return _new(
-        RigTForm,
-        (
-            d.t0,
-            _new(
-                Quat,
-                (
-                    mw * bw - wx * bx - wy * by - wz * bz,
-                    mw * bx + bw * wx + wy * bz - wz * by,
-                    mw * by + bw * wy + wz * bx - wx * bz,
-                    mw * bz + bw * wz + wx * by - wy * bx,
-                ),
-            ),
-        ),
-    )
 
 
 def _prune(trk: list[tuple[int, RigTForm, float, float]], t_ns: int) -> None:
