@@ -211,10 +211,17 @@ def test_an_add_event_reopens_at_once(caplog: pytest.LogCaptureFixture) -> None:
     rig = _Rig()
     try:
         assert rig.first_try.wait(30)
-        rig.present.set()
         # Unrelated first: an input node and a module load do not wake a hidraw wait.
+        # (They did: the select woke, nothing matched, and that counted as the poll, so
+        # every other device's uevent was an open attempt.)
         rig.pair.tx.send(_by_node("input/event1"))
         rig.pair.tx.send(next(m for m in MESSAGES if m.startswith(b"add@/module/")))
+        pause = threading.Event()
+        while select.select([rig.pair.rx], [], [], 0)[0]:  # until the watcher read them
+            pause.wait(0.01)
+        pause.wait(0.3)  # an attempt they started would have been made by now
+        assert rig.attempts == 1
+        rig.present.set()
         rig.pair.tx.send(_by_node("hidraw0"))
         assert rig.status() is Status.CONNECTED
         assert rig.attempts == 2

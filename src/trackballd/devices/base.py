@@ -215,11 +215,20 @@ class ReconnectingSource:
         """
         if self._stop.is_set():  # stop() came before the watcher existed to be woken
             return None
-        evs = w.wait(delay if settling else max(delay, self.hotplug_poll_s))
-        if self._stop.is_set():
-            return None
-        if not evs:
-            return ""
+        timeout = delay if settling else max(delay, self.hotplug_poll_s)
+        # Other devices' events (an input node, a module load: a desktop has many) wake
+        # the select too but match nothing: wait on for the rest of the time, not try.
+        # Real time, as the select's own timeout is.
+        deadline = time.monotonic() + timeout
+        while True:
+            evs = w.wait(timeout)
+            if self._stop.is_set():
+                return None
+            if evs:
+                break
+            timeout = deadline - time.monotonic()
+            if timeout <= 0.0:
+                return ""
         ev = evs[0]
         due_ns = last_try_ns + round(delay * 1e9)
         now = self.clock.monotonic_ns()
