@@ -526,3 +526,19 @@ def test_any_multitouch_stream_gives_sane_contacts(events: list, with_state: boo
                 assert all(0.0 <= k.pressure <= 1.0 for k in r.contacts)
                 if c is PAD_A:  # ids of our own making: distinct
                     assert len({k.tracking_id for k in r.contacts}) == len(slots)
+
+
+@pytest.mark.parametrize("pad", ["PAD_A", "PAD_A_IDS"])
+def test_protocol_a_ids_stay_distinct_when_the_driver_names_them_alike(pad: str) -> None:
+    """Hypothesis found a frame whose second contact named id 0, the id we had just given
+    its first (unnamed) one; and a driver may name two contacts alike. Each contact of a
+    frame keeps an id of its own."""
+    dec = EvdevDecoder(globals()[pad])
+    # an unnamed contact, then one named 0 (hypothesis' case), then two both named 7
+    run(dec, [(EV_ABS, MX, 0), SYN_MT, (EV_ABS, TID, 0), (EV_ABS, MX, 0), SYN_MT, SYN])
+    got = dec.contacts().contacts
+    assert len(got) == 2 and len({c.tracking_id for c in got}) == 2
+    run(dec, a_frame((1, 1, 7), (900, 900, 7)))
+    got = dec.contacts().contacts
+    assert sorted((c.x, c.y) for c in got) == [(1, 1), (900, 900)]
+    assert len({c.tracking_id for c in got}) == 2 and 7 in {c.tracking_id for c in got}

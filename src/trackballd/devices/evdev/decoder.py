@@ -302,14 +302,18 @@ class EvdevDecoder:
                 used.add(k)
                 assigned[i] = (free[k].slot, free[k].tracking_id)
         taken = {a[0] for a in assigned if a is not None}
+        ids = {a[1] for a in assigned if a is not None}
         out = []
         for i, (x, y, p, tid) in enumerate(pts):
             a = assigned[i]
             if a is None:
                 slot = next(n for n in range(MAX_SLOTS + 1) if n not in taken)
                 taken.add(slot)
-                if tid < 0:
+                # An id the frame already has (a driver naming two contacts alike, or
+                # naming one as we numbered another) would merge two fingers downstream.
+                while tid < 0 or tid in ids:
                     tid, self._a_next_id = self._a_next_id, (self._a_next_id + 1) & 0x7FFFFFFF
+                ids.add(tid)
                 a = (slot, tid)
             out.append(Contact(a[0], a[1], x, y, p))
         cur = tuple(sorted(out, key=lambda c: c.slot))
