@@ -36,7 +36,9 @@ What a frame (the events up to a SYN_REPORT) gives:
     ABS_MT_TRACKING_ID keeps it (and the slot its id had); without one, contacts are matched
     to the previous frame's nearest contact (greedy, by squared distance; a new contact gets
     a new id and the lowest free slot), as the kernel's input_mt_assign_slots does for
-    in-kernel protocol-A drivers. The limit: two fingers that cross between two frames can
+    in-kernel protocol-A drivers. The ids of one frame are distinct: a named id the frame
+    already has (two contacts named alike, or one named as we numbered another) is
+    replaced by a new one. The limit: two fingers that cross between two frames can
     swap ids, and a finger lifted while another lands nearby in the same frame continues
     its id; a gesture mapper sees a jump there, not a new touch.
 
