@@ -70,19 +70,24 @@ def cpu(fn: Callable[[], object]) -> float:
 
 
 def crossings(cfg: PipelineConfig, runs: list[RB]) -> int:
-    """Re-anchorings feed_batch makes on this input (counted on a pass not timed)."""
+    """Re-anchorings feed_batch makes on this input (counted on a pass not timed): the
+    segments `_crossings` cuts a span into, less one a span."""
     pl = Pipeline(cfg)
-    walk = pl._rim_walk
+    find = batch_mod._crossings
     n = 0
 
-    def counting(*a: Any) -> tuple[float, float]:
+    def counting(*a: Any) -> tuple[list[float], list[float]]:
         nonlocal n
-        n += 1
-        return walk(*a)
+        segs, rims = find(*a)
+        n += len(segs) // 6 - 1
+        return segs, rims
 
-    pl._rim_walk = counting  # type: ignore[method-assign]
-    for b in runs:
-        pl.feed_batch(b)
+    batch_mod._crossings = counting  # type: ignore[assignment]
+    try:
+        for b in runs:
+            pl.feed_batch(b)
+    finally:
+        batch_mod._crossings = find  # type: ignore[assignment]
     return n
 
 

@@ -293,3 +293,19 @@ def test_feed_batch_is_feed_bit_for_bit(rows, case, gain, swap):
             bt.append(b)
     n = len(dx)
     assert_same(cfg, RelativeBatch(DEV, np.arange(n) * 1000 + 5, dx, dy, wh, bt))
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_slow_drift_crosses_far_from_the_last_anchor(case):
+    # one count a reading at gain 0.5: the first crossing is ~240 readings from the
+    # centre and the next ones hundreds apart, past the crossing search's first bisect
+    # window (64 positions); slower readings (every third still) and a diagonal stretch
+    cfg = config(*case, gain=0.5)
+    n = 4000
+    dx = np.ones(n, np.int64)
+    dy = np.zeros(n, np.int64)
+    dx[::3] = 0
+    dy[2000:2600] = 1
+    batch = RelativeBatch(DEV, np.arange(n) + 1, dx, dy, np.zeros(n, np.int64), np.ones(n, int))
+    pl = assert_same(cfg, batch)
+    assert pl._device(DEV).ux != 0.0  # it did re-anchor

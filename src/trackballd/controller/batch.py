@@ -19,8 +19,8 @@ a different order), at millions of readings per second:
   path has grown by the cursor's distance to the rim can be outside, so a
   bisect on the path length's running sum lands on the crossing, nearly always
   in one jump), tested with feed's exact formula; the rim points and the
-  remainder come from `Pipeline._rim_walk`, the code `feed`'s `_reanchor`
-  runs. (2) `commit_chain`: the commits at all rim points, `_commit_free`'s
+  remainder are `Pipeline._rim_walk`'s (the code `feed`'s `_reanchor` runs),
+  its arithmetic inlined. (2) `commit_chain`: the commits at all rim points, `_commit_free`'s
   operations in one loop on floats (each start rotation is the normalised
   product of the one before: sequential, and normalisation does not associate,
   so there is no exact parallel scan). (3) The sphere mapping, the quaternions
@@ -374,6 +374,8 @@ class _Run:
         self.cy = np.zeros(c1 - c0 + 1, np.int64)
         np.cumsum(dx, out=self.cx[1:])
         np.cumsum(dy, out=self.cy[1:])
+        self.cxv = self.cx.data  # indexing gives Python ints (faster than .item)
+        self.cyv = self.cy.data
         self.moving = (dx != 0) | (dy != 0)
         self.t_ns = batch.t_ns[c0:c1]
 
@@ -675,40 +677,79 @@ def _crossings(
     n = i1 - i0
     rad = d.radius - (1e-6 + 1e-11 * lens[-1] + 1e-12 * d.radius)
     ux, uy = dev.ux, dev.uy
-    cxi = run.cx[i0:].item  # positions from i0 on
-    cyi = run.cy[i0:].item
-    bx = cxi(0) - dev.nx  # the anchor's counts
-    by = cyi(0) - dev.ny
+    cxs = run.cxv  # the counts at each position of the chunk, as Python ints
+    cys = run.cyv
+    bx = cxs[i0] - dev.nx  # the anchor's counts
+    by = cys[i0] - dev.ny
     segs: list[float] = [bx, by, ux, uy, 0, 0]
     put = segs.extend
     rims: list[float] = []
-    walk = pl._rim_walk
+    rim = rims.append
     sqrt = math.sqrt
     bisect = bisect_left
+    end = n + 1
     pos = 0
     omx = ux + sx * dev.nx  # the cursor at pos
     omy = uy + sy * dev.ny
     while True:
-        k = bisect(lens, lens[pos] + (rad - sqrt(omx * omx + omy * omy)), pos + 1)
+        # (bounded first: the next crossing is nearly always within a few dozen readings)
+        x = lens[pos] + (rad - sqrt(omx * omx + omy * omy))
+        hi = pos + 64
+        if hi < end:
+            k = bisect(lens, x, pos + 1, hi)
+            if k == hi:
+                k = bisect(lens, x, hi)
+        else:
+            k = bisect(lens, x, pos + 1)
         if k > n:
             break  # the rest of the span stays inside
-        bx_ = cxi(k)
-        by_ = cyi(k)
-        oxk = ux + sx * (bx_ - bx)
-        oyk = uy + sy * (by_ - by)
-        if oxk * oxk + oyk * oyk <= r2:
+        bx_ = cxs[i0 + k]
+        by_ = cys[i0 + k]
+        ox = ux + sx * (bx_ - bx)
+        oy = uy + sy * (by_ - by)
+        if ox * ox + oy * oy <= r2:
             pos = k  # near the rim but inside: not a crossing
-            omx = oxk
-            omy = oyk
+            omx = ox
+            omy = oy
             continue
         j = k - 1  # the reading that crossed
         if j:
-            px = ux + sx * (cxi(j) - bx)
-            py = uy + sy * (cyi(j) - by)
+            px = ux + sx * (cxs[i0 + j] - bx)
+            py = uy + sy * (cys[i0 + j] - by)
         else:
             px = dev.ox
             py = dev.oy
-        ux, uy = walk(r2, px, py, oxk, oyk, rims)
+        # Pipeline._rim_walk (feed's `_reanchor` runs it), its operations in its order,
+        # here without the call (the batch path's most frequent step on a fast spin;
+        # tests/controller/test_batch_rim.py holds the two to the bit)
+        while True:
+            ddx = ox - px
+            ddy = oy - py
+            a = ddx * ddx + ddy * ddy
+            b = 2.0 * (px * ddx + py * ddy)
+            c = px * px + py * py - r2
+            disc = b * b - 4.0 * a * c
+            sq = sqrt(0.0 if disc < 0.0 else disc)
+            if b >= 0.0:
+                q = -0.5 * (b + sq)
+                s = c / q if q != 0.0 else 0.0
+            else:
+                s = 0.5 * (sq - b) / a
+            if s < 0.0:
+                s = 0.0
+            elif s > 1.0:
+                s = 1.0
+            rx = px + s * ddx
+            ry = py + s * ddy
+            rim(rx)
+            rim(ry)
+            ox -= rx
+            oy -= ry
+            if ox * ox + oy * oy <= r2:
+                break
+            px = py = 0.0
+        ux = ox
+        uy = oy
         bx = bx_
         by = by_
         put((bx, by, ux, uy, j, len(rims) >> 1))
@@ -716,8 +757,8 @@ def _crossings(
         omx = ux
         omy = uy
     # the scalar state after the span, exactly as feed leaves it
-    nx = cxi(n) - bx
-    ny = cyi(n) - by
+    nx = cxs[i0 + n] - bx
+    ny = cys[i0 + n] - by
     if rims:
         dev.ux, dev.uy = ux, uy
     dev.nx, dev.ny = nx, ny
