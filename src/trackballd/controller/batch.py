@@ -40,7 +40,7 @@ import mmap
 from bisect import bisect_left
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -397,7 +397,35 @@ class _Run:
         return self.batch.reading(self.c0 + j)
 
 
-def run_batch(pl: Pipeline, batch: RelativeBatch) -> PoseBatch:
+class Offload(Protocol):
+    """Where a chunk's free-drag rotations (`_free_poses`, the batch path's vector pass)
+    may be computed instead of here: record/forked.py's parser process, which has a core
+    and time to spare. `submit` takes a chunk's `out.free` jobs with the chunk's counts
+    (or returns False: then they are computed here, at once); `bind` names the array
+    the rotations of the jobs submitted since the last `bind` go to (the batch's q, in
+    the rows the jobs name). The owner fills them in before anything reads them."""
+
+    def submit(self, jobs: list[Any], run: _Run) -> bool: ...
+    def bind(self, q: F64) -> None: ...
+
+
+class _Cols:
+    """What `_free_poses` reads of an `_Out` and a `_Run`, on plain arrays."""
+
+    def __init__(self, **kw: Any) -> None:
+        self.__dict__.update(kw)
+
+
+def free_rotations(q: F64, cx: I64, cy: I64, moving: NDArray[np.bool_], jobs: list[Any]) -> None:
+    """`_free_poses` for `jobs` (`out.free`'s tuples) on plain arrays: the chunk's counts
+    `cx`, `cy` at each position and which readings moved, the rotations into `q` at the
+    rows the jobs name. What an `Offload` runs elsewhere, to the bit what runs here."""
+    _free_poses(_Cols(q=q, free=list(jobs)), _Cols(cx=cx, cy=cy, moving=moving))  # type: ignore[arg-type]
+
+
+def run_batch(pl: Pipeline, batch: RelativeBatch, offload: Offload | None = None) -> PoseBatch:
+    """`Pipeline.feed_batch` (without a pivot). With `offload`, the free drags' rotations
+    may be left to it (see `Offload`): the poses' q is then the caller's to complete."""
     n = len(batch)
     dev = pl._device(batch.device_id)
     # rows: one per moving reading with a button held (any moving one with always_drag) or
@@ -430,8 +458,14 @@ def run_batch(pl: Pipeline, batch: RelativeBatch) -> PoseBatch:
                 out.add_poses(pl.feed(run.reading(b)))
             i = b + 1
         if out.free:
-            _free_poses(out, run)
-    return out.result(pl._seq)
+            if offload is not None and offload.submit(out.free, run):
+                out.free.clear()
+            else:
+                _free_poses(out, run)
+    pb = out.result(pl._seq)
+    if offload is not None:
+        offload.bind(pb.q)
+    return pb
 
 
 def _run_span(pl: Pipeline, dev: _Dev, run: _Run, i0: int, i1: int, out: _Out) -> None:

@@ -15,6 +15,22 @@ parent every segment in order:
   how far the parse has got) as JSON through a pipe, in order (records as the log's
   own lines: see `_FRAME`).
 
+With `offload=True` the child also takes the pipeline's vector pass off the parent's
+hands (`controller.batch.Offload`: the free drags' rotations, a quarter of the
+pipeline's CPU), as the parse leaves it time: the parent copies a chunk's counts and its
+jobs (marshalled: the jobs' tuples of floats, ints and bools) into a ring of shared
+memory (`JOB_BYTES`), names the job's place in a table beside it and wakes the child with
+a `\1` (a slot's release is a `\0`; a job whose byte does not fit in the pipe is not
+posted, nor one without room in the ring or the table: the parent computes it itself, so
+neither side ever waits for the other's room). The child computes the rotations into
+the job's place in the ring whenever it would otherwise wait for a slot (the parse
+first: the parent may be waiting for a segment), and after the parse (it then stays
+until the parent closes its end of the wake-up pipe); it says "done" for each, in order, and the parent copies them into the poses'
+q when it reads that (between segments, and at `close`, which waits for the jobs posted
+and computes itself any the child did not finish: it died, or the parse was cut short).
+The pipe's writes and reads order the shared memory's (the byte after the job is
+written; the "done" after its rotations).
+
 The child ignores SIGINT (Ctrl-C reaches the whole process group: the parent decides
 when to stop, as with one process) and leaves with `os._exit` (it runs none of the
 parent's exit handlers and flushes none of its buffers). If the parent goes away the
@@ -27,10 +43,12 @@ from __future__ import annotations
 
 import contextlib
 import json
+import marshal
 import mmap
 import os
 import signal
 import struct
+from collections import deque
 from collections.abc import Callable, Iterator
 from typing import IO, Any
 
@@ -45,6 +63,10 @@ SLOTS = 8  # segments the child may be ahead of the parent (bounds memory, as _A
 SLOT_BYTES = 4 << 20  # (7, 74898) int64: a segment of max_run = 1 << 16 readings fits
 _HEADER = 64  # the shared header: slots released so far (uint64)
 _ITEMS = 256  # records sent together (one message)
+JOB_BYTES = 8 << 20  # the ring of offloaded jobs (~0.6 MB a chunk of 16384 readings)
+JOB_SLOTS = 256  # jobs posted and not yet done, at most
+_JOB_HEAD = struct.Struct("<QQQ")  # marshalled jobs' length, positions, rows
+_POST, _RELEASE = b"\1", b"\0"
 
 _ROWS = "rows"  # the Replayer's segment kinds
 _ITEM = "item"
@@ -95,6 +117,33 @@ def _error_from(d: dict[str, Any]) -> BaseException:
     return RecordingError(f"the parser failed: {d['t']}: {d['m']}")
 
 
+def _job_arrays(ring: mmap.mmap, off: int) -> tuple[int, int, Any, Any, Any, Any]:
+    """A job's parts in the ring at `off`: where its marshalled jobs are and their length,
+    the counts cx, cy at its positions, which readings moved, and its rows of q."""
+    nb, npos, nrows = _JOB_HEAD.unpack_from(ring, off)
+    at = blob_at = off + _JOB_HEAD.size
+    at += -(-nb // 8) * 8
+    cx = np.frombuffer(ring, np.int64, npos + 1, at)
+    cy = np.frombuffer(ring, np.int64, npos + 1, at + 8 * (npos + 1))
+    at += 16 * (npos + 1)
+    moving = np.frombuffer(ring, np.bool_, npos, at)
+    at += -(-npos // 8) * 8
+    q = np.frombuffer(ring, np.float64, 4 * nrows, at).reshape(nrows, 4)
+    return blob_at, nb, cx, cy, moving, q
+
+
+def _job_size(nb: int, npos: int, nrows: int) -> int:
+    return _JOB_HEAD.size + -(-nb // 8) * 8 + 16 * (npos + 1) + -(-npos // 8) * 8 + 32 * nrows
+
+
+def _run_job(ring: mmap.mmap, off: int) -> None:
+    """The job at `off`: its rotations into its rows of q in the ring (either side runs it)."""
+    from ..controller.batch import free_rotations  # (not needed to parse)
+
+    at, nb, cx, cy, moving, q = _job_arrays(ring, off)
+    free_rotations(q, cx, cy, moving, marshal.loads(ring[at : at + nb]))
+
+
 def _child(
     segments: Iterator[tuple[str, Any, Any]],
     stats: ReadStats,
@@ -103,8 +152,13 @@ def _child(
     wake: int,
     ring: mmap.mmap,
     keep_recorded: bool,
+    jobring: mmap.mmap | None = None,
 ) -> None:
     released = np.frombuffer(ring, np.uint64, 1, 0)
+    table = np.frombuffer(jobring, np.uint64, JOB_SLOTS, 0) if jobring is not None else None
+    posted = 0  # jobs the parent has posted (the \1 bytes read so far)
+    served = 0
+    parsing = True
     slot = 0  # slots used so far
     items: list[tuple[int, str]] = []
     # the skipped lines the parent has: the list it had at the fork, until the reader
@@ -127,6 +181,35 @@ def _child(
         if items:
             send({"k": "items", "i": items})
             items.clear()
+
+    def starved() -> bool:
+        """Whether a slot is free while parsing: the parse comes first (the parent may
+        be waiting for the next segment; the jobs only when it has finished)."""
+        return parsing and slot - int(released[0]) < SLOTS
+
+    def serve() -> None:
+        """The jobs posted so far, in order (while parsing, until a slot is free)."""
+        nonlocal served
+        while served < posted and not starved():
+            assert jobring is not None and table is not None
+            try:
+                _run_job(jobring, int(table[served % JOB_SLOTS]))
+                ok = True
+            except Exception:  # the parent computes it again, and sees what fails
+                ok = False
+            served += 1
+            send({"k": "done", "ok": ok})
+
+    def wait() -> bool:
+        """Until the parent writes (False: it has closed its end); the jobs first."""
+        nonlocal posted
+        serve()
+        if starved():
+            return True
+        out.flush()  # the parent may be waiting for what is buffered
+        data = os.read(wake, 4096)
+        posted += data.count(_POST)
+        return bool(data)
 
     try:
         for kind, a, b in segments:
@@ -154,8 +237,7 @@ def _child(
                 send({"k": "rowsb", "d": a, "n": n}, cols)
                 continue
             while slot - int(released[0]) >= SLOTS:
-                out.flush()  # the parent may be waiting for what is buffered
-                if not os.read(wake, 4096):
+                if not wait():
                     return  # the parent is gone
             off = _HEADER + (slot % SLOTS) * SLOT_BYTES
             view = np.frombuffer(ring, np.int64, 7 * n, off).reshape(7, n)
@@ -172,6 +254,11 @@ def _child(
             send({"k": "err", "e": _error_json(e), "r": stats.records})
     finally:
         with contextlib.suppress(BaseException):
+            parsing = False
+            if table is not None:  # the jobs, until the parent closes its end
+                while wait():
+                    pass
+                serve()
             out.flush()
 
 
@@ -188,11 +275,29 @@ class ForkedSegments:
         fraction: Callable[[], float],
         *,
         keep: bool = True,
+        offload: bool = False,
     ) -> None:
         self.stats = stats
         self._fraction = 0.0
         self._ring = mmap.mmap(-1, _HEADER + SLOTS * SLOT_BYTES)
         self._released = np.frombuffer(self._ring, np.uint64, 1, 0)
+        # the jobs' table, then their ring; its pages mapped now (this process writes
+        # every job: a page fault a 4 KiB page was ~20 % of the cost of posting one)
+        self._jobs_base = 8 * JOB_SLOTS
+        self._jobring: mmap.mmap | None = None
+        self._table: Any = None
+        if offload:
+            self._jobring = mmap.mmap(
+                -1, self._jobs_base + JOB_BYTES,
+                flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0),
+            )  # fmt: skip
+            self._table = np.frombuffer(self._jobring, np.uint64, JOB_SLOTS, 0)
+        self._jobs: deque[list[Any]] = deque()  # posted, not yet copied out: see _Job
+        self._unbound: list[list[Any]] = []  # posted since the last bind
+        self._posted = 0
+        self.offloaded = 0  # jobs the child computed
+        self.kept = 0  # jobs posted and then computed here (the child could not)
+        self.refused = 0  # jobs not posted (no room in the ring, the table or the pipe)
         self._held = False  # the last segment handed out is in a slot
         self._pending: list[tuple[str, Any, Any]] = []
         self._done = False
@@ -212,7 +317,7 @@ class ForkedSegments:
                 os.close(r)
                 os.close(ww)
                 with os.fdopen(w, "wb", buffering=1 << 16) as out:
-                    _child(segments(), stats, fraction, out, wr, self._ring, keep)
+                    _child(segments(), stats, fraction, out, wr, self._ring, keep, self._jobring)
             except BaseException:
                 code = 1
             finally:
@@ -241,7 +346,7 @@ class ForkedSegments:
             self._released[0] += np.uint64(1)
             # a full pipe holds a wake-up already; a closed one: the child has left
             with contextlib.suppress(BlockingIOError, BrokenPipeError):
-                os.write(self._wake, b"\0")
+                os.write(self._wake, _RELEASE)
 
     def __next__(self) -> tuple[str, Any, Any]:
         self._release()
@@ -286,10 +391,13 @@ class ForkedSegments:
             self._pending.append((_ITEM, msg["l"], PoseBlock(msg["d"], data)))
         elif kind == "count":
             self._pending.append((_ITEM, msg["l"], PoseCount(msg["n"])))
+        elif kind == "done":
+            self._job_done(msg["ok"])
         else:
             self._done = True
             st.records = msg["r"]
-            self.close()
+            if kind == "err" or self._jobring is None:
+                self.close()  # (with jobs, at the replay's end: more may come)
             if kind == "err":
                 raise _error_from(msg["e"])
 
@@ -302,13 +410,127 @@ class ForkedSegments:
             return f"killed by signal {os.WTERMSIG(status)}"
         return f"exit status {os.WEXITSTATUS(status)}"
 
+    # -- the offloaded jobs (controller.batch.Offload) ----------------------------------
+    # A job: [its offset in the ring (from _jobs_base), its size, its first row, the rows
+    # (start, stop) of its spans, the array its rotations go to (None until bound)].
+
+    def _alloc(self, size: int) -> int | None:
+        """A place for `size` bytes in the job ring after the newest job, or None: jobs
+        are done in the order posted, so the free space is before the oldest one."""
+        if size > JOB_BYTES:
+            return None
+        jobs = self._jobs
+        if not jobs:
+            return 0
+        tail = jobs[0][0]
+        head = jobs[-1][0] + jobs[-1][1]
+        if jobs[-1][0] >= tail:  # not wrapped: room after the newest, then at the start
+            if head + size <= JOB_BYTES:
+                return head
+            return 0 if size <= tail else None
+        return head if head + size <= tail else None
+
+    def submit(self, jobs: list[Any], run: Any) -> bool:
+        """Post a chunk's free-drag jobs (`Offload.submit`); False: compute them here."""
+        ring = self._jobring
+        if ring is None or self.pid is None:
+            return False
+        if len(self._jobs) >= JOB_SLOTS:
+            self.refused += 1
+            return False
+        p0 = min(j[3] for j in jobs)
+        p1 = max(j[4] for j in jobs)
+        r0 = min(j[1] for j in jobs)
+        r1 = max(j[2] for j in jobs)
+        blob = marshal.dumps([(j[0], j[1] - r0, j[2] - r0, j[3] - p0, j[4] - p0, j[5], j[6])
+                              for j in jobs])  # fmt: skip
+        size = _job_size(len(blob), p1 - p0, r1 - r0)
+        rel = self._alloc(size)
+        if rel is None:
+            self.refused += 1
+            return False
+        off = self._jobs_base + rel
+        _JOB_HEAD.pack_into(ring, off, len(blob), p1 - p0, r1 - r0)
+        at, nb, cx, cy, moving, _ = _job_arrays(ring, off)
+        ring[at : at + nb] = blob
+        cx[:] = run.cx[p0 : p1 + 1]
+        cy[:] = run.cy[p0 : p1 + 1]
+        moving[:] = run.moving[p0:p1]
+        self._table[self._posted % JOB_SLOTS] = off
+        try:  # (after the job is written: the pipe orders the two)
+            os.write(self._wake, _POST)
+        except (BlockingIOError, BrokenPipeError):
+            self.refused += 1
+            return False  # not posted
+        self._posted += 1
+        job = [rel, size, r0, [(j[1], j[2]) for j in jobs], None]
+        self._jobs.append(job)
+        self._unbound.append(job)
+        return True
+
+    def bind(self, q: Any) -> None:
+        """The jobs posted since the last bind put their rotations into `q`."""
+        for job in self._unbound:
+            job[4] = q
+        self._unbound.clear()
+
+    def _copy_out(self, job: list[Any]) -> None:
+        rel, _, r0, spans, target = job
+        if target is None:  # its batch never came out (an error cut it short)
+            return
+        assert self._jobring is not None
+        q = _job_arrays(self._jobring, self._jobs_base + rel)[5]
+        for a, b in spans:
+            target[a:b] = q[a - r0 : b - r0]
+
+    def _job_done(self, ok: bool) -> None:
+        job = self._jobs.popleft()
+        if not ok:
+            assert self._jobring is not None
+            _run_job(self._jobring, self._jobs_base + job[0])  # raises here if it fails
+            self.kept += 1
+        else:
+            self.offloaded += 1
+        self._copy_out(job)
+
+    def _drain(self) -> None:
+        """The child's last messages, to its end: the jobs it finished (nothing else comes
+        after "end"; a cut-off message is where it stopped)."""
+        try:
+            while self._jobs:
+                head = self._in.read(_FRAME.size)
+                if len(head) < _FRAME.size:
+                    return
+                hl, bl = _FRAME.unpack(head)
+                body = self._in.read(hl + bl)
+                if len(body) < hl + bl:
+                    return
+                msg = json.loads(body[:hl])
+                if msg.get("k") == "done":
+                    self._job_done(msg["ok"])
+        except (OSError, ValueError):
+            return
+
     def close(self) -> None:
-        """End the child (killed, if still parsing) and free the pipes; idempotent."""
+        """End the child (killed, if still parsing) and free the pipes; idempotent. The
+        jobs posted are finished first: by the child, if it finished the parse (it does
+        them before it leaves), else here."""
         if self.pid is not None:
             if not self._done:
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(self.pid, signal.SIGKILL)
+            if self._wake >= 0:
+                os.close(self._wake)  # (the child's end of the jobs: it leaves after them)
+                self._wake = -1
+            if self._done and self._jobs and not self._in.closed:
+                self._drain()
             self._reap()
+        while self._jobs:  # what the child did not finish
+            job = self._jobs.popleft()
+            assert self._jobring is not None
+            _run_job(self._jobring, self._jobs_base + job[0])
+            self.kept += 1
+            self._copy_out(job)
         if not self._in.closed:
             self._in.close()
         if self._wake >= 0:
@@ -318,4 +540,4 @@ class ForkedSegments:
         self._pending.clear()
 
 
-__all__ = ["SLOTS", "SLOT_BYTES", "ForkedSegments", "PoseCount"]
+__all__ = ["JOB_BYTES", "JOB_SLOTS", "SLOTS", "SLOT_BYTES", "ForkedSegments", "PoseCount"]

@@ -53,6 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..controller import Pipeline, PipelineConfig, Pose, PoseBatch, RelativeBatch
+from ..controller.batch import run_batch
 from ..devices.base import Clock, SystemClock
 from ..devices.formats.logfile import (
     ControlRecord,
@@ -299,6 +300,10 @@ class PoseSink(Protocol):
 class MemorySink:
     """Keeps every pose (for --check and tests)."""
 
+    # it keeps a batch's arrays and reads none before `close`: the replay may complete
+    # their rotations later (`run_offline`'s offload to the parser process)
+    keeps_arrays = True
+
     def __init__(self) -> None:
         self.columns = PoseColumns()
 
@@ -426,6 +431,7 @@ class NpzPoseSink(MemorySink):
 class TeeSink:
     def __init__(self, *sinks: PoseSink) -> None:
         self.sinks = sinks
+        self.keeps_arrays = all(getattr(s, "keeps_arrays", False) for s in sinks)
 
     def add_poses(self, poses: list[Pose]) -> None:
         for s in self.sinks:
@@ -450,6 +456,7 @@ class ReplayStats:
     poses: int = 0
     batched: int = 0  # readings that went through feed_batch
     fed: int = 0  # readings that went through feed
+    offloaded: int = 0  # chunks whose free drags' rotations the parser process computed
     feed_errors: int = 0  # readings feed rejected (skipped, as the daemon does)
     recorded_poses: int = 0
     skipped: list[tuple[int, str]] = field(default_factory=list)
@@ -493,6 +500,7 @@ class Replayer:
         self.pipeline = Pipeline(config)
         self._initial = config
         self.stats = ReplayStats()
+        self._offload: ForkedSegments | None = None
 
     # -- pieces shared by both modes ------------------------------------------------
     def _control(self, rec: ControlRecord, sink: PoseSink, line: int) -> None:
@@ -544,7 +552,12 @@ class Replayer:
             if head:
                 self._feed_rows(dev, cols[:, :1], sink)
             t, _, dx, dy, w, _, b = cols[:, head:]  # contiguous: RelativeBatch copies none
-            pb = self.pipeline.feed_batch(RelativeBatch(dev, t, dx, dy, w, b))
+            rb = RelativeBatch(dev, t, dx, dy, w, b)
+            pl = self.pipeline
+            if self._offload is not None and pl.config.pivot is None:
+                pb = run_batch(pl, rb, self._offload)  # feed_batch, its rotations offloaded
+            else:
+                pb = pl.feed_batch(rb)
             st.batched += len(t)
             st.poses += len(pb)
             sink.add_batch(pb)
@@ -704,14 +717,19 @@ class Replayer:
         fraction = rec.fraction
         segments: Iterator[tuple[str, Any, Any]] | None = None
         if mode == "process":
+            # the child computes free drags' rotations too when the sink reads no pose
+            # before the end (an .npz, memory): it has time to spare, this process not
+            offload = self.engine != "feed" and getattr(sink, "keeps_arrays", False)
             try:
                 forked = ForkedSegments(
-                    self._segments, rec.stats, rec.fraction, keep=self.recorded is not None
-                )
+                    self._segments, rec.stats, rec.fraction, keep=self.recorded is not None,
+                    offload=offload,
+                )  # fmt: skip
             except OSError as e:  # no process to spare (EAGAIN, ENOMEM): parse here
                 log.info("replay: parsing in this process (%s)", e)
             else:
                 segments, fraction = forked, forked.fraction
+                self._offload = forked if offload else None
         if segments is None:
             segments = self._segments(should_stop)
             if mode == "thread":
@@ -742,7 +760,14 @@ class Replayer:
         finally:
             close = getattr(segments, "close", None)
             if close is not None:
-                close()
+                close()  # (the offloaded rotations are all in the poses after this)
+            if self._offload is not None:
+                st.offloaded = self._offload.offloaded
+                log.debug(
+                    "replay: %d chunks' rotations computed by the parser process, %d here",
+                    self._offload.offloaded, self._offload.kept,
+                )  # fmt: skip
+            self._offload = None
         st.skipped = list(rec.stats.skipped)
         st.bad_reports = rec.stats.bad_reports
         st.elapsed_s = time.perf_counter() - t0
