@@ -392,7 +392,7 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
         ["run_offline, parser in this thread", f"{w_seq:.2f} s", f"{c[False]:.2f} s", "1.00x"],
         ['run_offline, parser in a second thread (`overlap="thread"`)',
          f"{w['thread']:.2f} s", f"{c['thread']:.2f} s", f"{w['thread'] / w_seq:.2f}x"],
-        ['run_offline, parser in a forked child (`overlap="process"`)',
+        ['run_offline, parser and free drags\' rotations in a forked child (`overlap="process"`)',
          f"{w['process']:.2f} s", f"{c['process']:.2f} s", f"{w['process'] / w_seq:.2f}x"],
         *[
             [f"`trackballd replay --speed max --out poses.npz --parallel {k}` (whole process)",

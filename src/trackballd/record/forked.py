@@ -63,7 +63,7 @@ SLOTS = 8  # segments the child may be ahead of the parent (bounds memory, as _A
 SLOT_BYTES = 4 << 20  # (7, 74898) int64: a segment of max_run = 1 << 16 readings fits
 _HEADER = 64  # the shared header: slots released so far (uint64)
 _ITEMS = 256  # records sent together (one message)
-JOB_BYTES = 8 << 20  # the ring of offloaded jobs (~0.6 MB a chunk of 16384 readings)
+JOB_BYTES = 32 << 20  # the ring of offloaded jobs (~0.6 MB a chunk of 16384 readings)
 JOB_SLOTS = 256  # jobs posted and not yet done, at most
 _JOB_HEAD = struct.Struct("<QQQ")  # marshalled jobs' length, positions, rows
 _POST, _RELEASE = b"\1", b"\0"
