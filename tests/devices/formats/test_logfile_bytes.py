@@ -124,7 +124,22 @@ def _items(data: bytes, reader: str, skip_bad: bool):
     return out, st.records, st.skipped
 
 
+# runs of lines alike (one device and size), which the reader inflates a comprehension at
+# a time, with lines of that head that are bad in each way between them
+LIKE = [encode_rel_block("mouse", _rows(5, 20 + k)) for k in range(30)]
+_zl = LIKE[3].split('"z":"')[1][:-3]
+LIKE_BAD = [
+    bad_b64,  # the head of LIKE's lines: strict base64 says no
+    logfile._block_line("rels", "mouse", 5, bytes(56 * 4)),  # says 5, holds 4
+    LIKE[3].replace(_zl, _zl[:-4]),  # the zlib stream cut short
+]
+
 CASES = {
+    "good, a long run of blocks alike": _log(LIKE),
+    **{
+        f"bad {i} in a long run": _log([*LIKE[:12], b, *LIKE[12:20], LIKE_BAD[1], *LIKE[20:]])
+        for i, b in enumerate(LIKE_BAD)
+    },
     "good": _log(GOOD),
     "good, devices and controls between blocks": _log([*GOOD, *MORE, *GOOD]),
     **{f"bad {i} in a run": _log([*MORE[:3], b, *MORE[2:]]) for i, b in enumerate(BAD)},
