@@ -25,11 +25,17 @@ posted, nor one without room in the ring or the table: the parent computes it it
 neither side ever waits for the other's room). The child computes the rotations into
 the job's place in the ring whenever it would otherwise wait for a slot (the parse
 first: the parent may be waiting for a segment), and after the parse (it then stays
-until the parent closes its end of the wake-up pipe); it says "done" for each, in order, and the parent copies them into the poses'
-q when it reads that (between segments, and at `close`, which waits for the jobs posted
-and computes itself any the child did not finish: it died, or the parse was cut short).
-The pipe's writes and reads order the shared memory's (the byte after the job is
-written; the "done" after its rotations).
+until the parent closes its end of the wake-up pipe); it says "done" for each, in order,
+and the parent copies them into the poses' q when it reads that (between segments, and
+at `close`, which waits for the jobs posted and computes itself any the child did not
+finish: it died, or the parse was cut short). The pipe's writes and reads order the
+shared memory's (the byte after the job is written; the "done" after its rotations).
+
+Shared memory is dear here: a page of it first touched costs each process a fault of
+~5 us on this VM (32 MB: ~40 ms), so the slots and the ring are no bigger than they
+need be: 4 slots keep the child ahead as 8 did (an hour's command, with a 16 MB ring:
+1.57 s against 1.66 s with 8, medians of 6, interleaved), and 16 MB of ring let the
+child take ~220 of the hour's ~240 chunks.
 
 The child ignores SIGINT (Ctrl-C reaches the whole process group: the parent decides
 when to stop, as with one process) and leaves with `os._exit` (it runs none of the
@@ -59,11 +65,11 @@ from ..devices.formats.logfile import PoseBlock, PoseRecord, decode_line, encode
 from ..devices.formats.replay import ReadStats
 from ..errors import RecordingError
 
-SLOTS = 8  # segments the child may be ahead of the parent (bounds memory, as _AHEAD)
+SLOTS = 4  # segments the child may be ahead of the parent (bounds memory; see above)
 SLOT_BYTES = 4 << 20  # (7, 74898) int64: a segment of max_run = 1 << 16 readings fits
 _HEADER = 64  # the shared header: slots released so far (uint64)
 _ITEMS = 256  # records sent together (one message)
-JOB_BYTES = 32 << 20  # the ring of offloaded jobs (~0.6 MB a chunk of 16384 readings)
+JOB_BYTES = 16 << 20  # the ring of offloaded jobs (~0.6 MB a chunk of 16384 readings)
 JOB_SLOTS = 256  # jobs posted and not yet done, at most
 _JOB_HEAD = struct.Struct("<QQQ")  # marshalled jobs' length, positions, rows
 _POST, _RELEASE = b"\1", b"\0"
@@ -281,16 +287,12 @@ class ForkedSegments:
         self._fraction = 0.0
         self._ring = mmap.mmap(-1, _HEADER + SLOTS * SLOT_BYTES)
         self._released = np.frombuffer(self._ring, np.uint64, 1, 0)
-        # the jobs' table, then their ring; its pages mapped now (this process writes
-        # every job: a page fault a 4 KiB page was ~20 % of the cost of posting one)
+        # the jobs' table, then their ring
         self._jobs_base = 8 * JOB_SLOTS
         self._jobring: mmap.mmap | None = None
         self._table: Any = None
         if offload:
-            self._jobring = mmap.mmap(
-                -1, self._jobs_base + JOB_BYTES,
-                flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0),
-            )  # fmt: skip
+            self._jobring = mmap.mmap(-1, self._jobs_base + JOB_BYTES)
             self._table = np.frombuffer(self._jobring, np.uint64, JOB_SLOTS, 0)
         self._jobs: deque[list[Any]] = deque()  # posted, not yet copied out: see _Job
         self._unbound: list[list[Any]] = []  # posted since the last bind
