@@ -130,8 +130,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=("auto", "on", "off"),
         default="auto",
         help="offline: parse the log in a second process while this one runs the pipeline "
-        "(auto, the default: for a log of 4 MB or more unless the cores are busy); the poses are "
-        "the same either way",
+        "(writing .npz, it also takes part of the pipeline's vector work; auto, the default: "
+        "for a log of 4 MB or more unless the cores are busy); the poses are the same either "
+        "way",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run_replay)
