@@ -235,3 +235,27 @@ def test_engine_feed_offloads_nothing(tmp_path) -> None:
     ref, _ = _replay(path, cfg, False, engine="feed")
     assert st.offloaded == 0 and compare_poses(got.columns, ref.columns) == (0, None, "")
     assert isinstance(got.columns, PoseColumns)
+
+
+def test_jobs_go_to_the_child_as_plain_numbers_and_come_back_the_same() -> None:
+    import mmap
+
+    m9 = tuple(float(x) for x in np.linspace(-1, 1, 9))
+    jobs = [
+        ((True, False, True, 14400.0, 1 / 120, 1.0, -1.0, ()), 10, 20, 5, 17,
+         [3, -4, 0.5, -0.25, 0, 0, 9, 2, 1e-300, -0.0, 4, 1], [1.0, 0.0, -0.0, 5e-324]),
+        ((False, True, False, 1.5, 0.8, -2.5, 2.5, m9), 20, 31, 17, 40,
+         [2**52, -(2**52), 0.1, 0.2, 0, 0], [0.5] * 8),
+    ]  # fmt: skip
+    blob = forked._pack_jobs(jobs, 4, 2)
+    ring = mmap.mmap(-1, len(blob) + 8)
+    ring[8 : 8 + len(blob)] = blob
+    got = forked._unpack_jobs(ring, 8)
+    want = [
+        (k, a - 4, b - 4, i - 2, j - 2, [float(x) for x in s], b_) for k, a, b, i, j, s, b_ in jobs
+    ]
+    assert got == want
+    for g, w in zip(got, want, strict=True):  # to the bit: -0.0, subnormals
+        assert np.array(g[5] + g[6]).tobytes() == np.array(w[5] + w[6], np.float64).tobytes()
+        assert np.array(g[0][3:7] + g[0][7]).tobytes() == np.array(w[0][3:7] + w[0][7]).tobytes()
+        assert all(type(x) is bool for x in g[0][:3])

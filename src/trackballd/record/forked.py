@@ -18,7 +18,7 @@ parent every segment in order:
 With `offload=True` the child also takes the pipeline's vector pass off the parent's
 hands (`controller.batch.Offload`: the free drags' rotations, a quarter of the
 pipeline's CPU), as the parse leaves it time: the parent copies a chunk's counts and its
-jobs (marshalled: the jobs' tuples of floats, ints and bools) into a ring of shared
+jobs (as plain numbers: `_pack_jobs`; no serialised Python objects) into a ring of shared
 memory (`JOB_BYTES`), names the job's place in a table beside it and wakes the child with
 a `\1` (a slot's release is a `\0`; a job whose byte does not fit in the pipe is not
 posted, nor one without room in the ring or the table: the parent computes it itself, so
@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import marshal
 import mmap
 import os
 import signal
@@ -71,7 +70,8 @@ _HEADER = 64  # the shared header: slots released so far (uint64)
 _ITEMS = 256  # records sent together (one message)
 JOB_BYTES = 16 << 20  # the ring of offloaded jobs (~0.6 MB a chunk of 16384 readings)
 JOB_SLOTS = 256  # jobs posted and not yet done, at most
-_JOB_HEAD = struct.Struct("<QQQ")  # marshalled jobs' length, positions, rows
+_JOB_HEAD = struct.Struct("<QQQ")  # the packed jobs' length, positions, rows
+_JOBS_HEAD = struct.Struct("<QQ")  # jobs, floats
 _POST, _RELEASE = b"\1", b"\0"
 
 _ROWS = "rows"  # the Replayer's segment kinds
@@ -124,7 +124,7 @@ def _error_from(d: dict[str, Any]) -> BaseException:
 
 
 def _job_arrays(ring: mmap.mmap, off: int) -> tuple[int, int, Any, Any, Any, Any]:
-    """A job's parts in the ring at `off`: where its marshalled jobs are and their length,
+    """A job's parts in the ring at `off`: where its packed jobs are and their length,
     the counts cx, cy at its positions, which readings moved, and its rows of q."""
     nb, npos, nrows = _JOB_HEAD.unpack_from(ring, off)
     at = blob_at = off + _JOB_HEAD.size
@@ -142,12 +142,52 @@ def _job_size(nb: int, npos: int, nrows: int) -> int:
     return _JOB_HEAD.size + -(-nb // 8) * 8 + 16 * (npos + 1) + -(-npos // 8) * 8 + 32 * nrows
 
 
+def _pack_jobs(jobs: list[Any], r0: int, p0: int) -> bytes:
+    """A chunk's `out.free` jobs as numbers: for each, 8 int64 (its rows from r0, its
+    positions from p0, how many segment and rotation numbers, the key's flags, the
+    frame's length), then all the float64 (each job's key's numbers, its segments, its
+    rotations). The segments' counts and indices are integers below 2^53: float64 holds
+    them exactly, and `_free_group` reads them as float64 anyway."""
+    ints: list[int] = []
+    floats: list[float] = []
+    for (hyper, trackball, eye, r2, inv_r, sx, sy, m0), a, b, i0, i1, segs, bl in jobs:
+        ints += (a - r0, b - r0, i0 - p0, i1 - p0, len(segs), len(bl),
+                 int(hyper) | int(trackball) << 1 | int(eye) << 2, len(m0))  # fmt: skip
+        floats += (r2, inv_r, sx, sy, *m0)
+        floats += segs
+        floats += bl
+    return b"".join((
+        _JOBS_HEAD.pack(len(jobs), len(floats)),
+        struct.pack(f"<{len(ints)}q", *ints),
+        struct.pack(f"<{len(floats)}d", *floats),
+    ))  # fmt: skip
+
+
+def _unpack_jobs(ring: mmap.mmap, at: int) -> list[Any]:
+    """`_pack_jobs`' jobs again, as `out.free` holds them (the key's numbers as floats)."""
+    nj, nf = _JOBS_HEAD.unpack_from(ring, at)
+    at += _JOBS_HEAD.size
+    ints = np.frombuffer(ring, np.int64, 8 * nj, at).tolist()
+    fl = np.frombuffer(ring, np.float64, nf, at + 64 * nj).tolist()
+    jobs = []
+    k = 0
+    for j in range(nj):
+        a, b, i0, i1, ns, nb, flags, nm = ints[8 * j : 8 * j + 8]
+        r2, inv_r, sx, sy = fl[k : k + 4]
+        m0 = tuple(fl[k + 4 : k + 4 + nm])
+        k += 4 + nm
+        key = (bool(flags & 1), bool(flags & 2), bool(flags & 4), r2, inv_r, sx, sy, m0)
+        jobs.append((key, a, b, i0, i1, fl[k : k + ns], fl[k + ns : k + ns + nb]))
+        k += ns + nb
+    return jobs
+
+
 def _run_job(ring: mmap.mmap, off: int) -> None:
     """The job at `off`: its rotations into its rows of q in the ring (either side runs it)."""
     from ..controller.batch import free_rotations  # (not needed to parse)
 
-    at, nb, cx, cy, moving, q = _job_arrays(ring, off)
-    free_rotations(q, cx, cy, moving, marshal.loads(ring[at : at + nb]))
+    at, _, cx, cy, moving, q = _job_arrays(ring, off)
+    free_rotations(q, cx, cy, moving, _unpack_jobs(ring, at))
 
 
 def _child(
@@ -444,8 +484,7 @@ class ForkedSegments:
         p1 = max(j[4] for j in jobs)
         r0 = min(j[1] for j in jobs)
         r1 = max(j[2] for j in jobs)
-        blob = marshal.dumps([(j[0], j[1] - r0, j[2] - r0, j[3] - p0, j[4] - p0, j[5], j[6])
-                              for j in jobs])  # fmt: skip
+        blob = _pack_jobs(jobs, r0, p0)
         size = _job_size(len(blob), p1 - p0, r1 - r0)
         rel = self._alloc(size)
         if rel is None:
