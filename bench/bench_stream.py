@@ -255,20 +255,21 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
     from trackballd.stream import server as srv_mod
 
     stamps: dict[int, list[int]] = {}  # seq -> [tick, publish_now in, write in, write out]
-    orig_write = srv_mod._Client.write_now
+    orig_write = srv_mod._write
     now = time.monotonic_ns
 
-    def write_now(self: srv_mod._Client) -> None:
-        seqs = [struct.unpack_from("<Q", f, 4)[0] for f in self.pending.values() if len(f) == 80]
+    def write(fd: int, data: bytes) -> int:
         t0 = now()
-        orig_write(self)
+        n = orig_write(fd, data)
         t1 = now()
-        for sq in seqs:
-            st = stamps.get(sq)
-            if st is not None and len(st) == 2:
-                st += [t0, t1]
+        for off in range(0, len(data) - 79, 80):
+            if data[off + 1] == 2:  # a POSE frame (the stream here is poses only)
+                st = stamps.get(struct.unpack_from("<Q", data, off + 4)[0])
+                if st is not None and len(st) == 2:
+                    st += [t0, t1]
+        return n
 
-    srv_mod._Client.write_now = write_now  # type: ignore[method-assign]
+    srv_mod._write = write  # type: ignore[assignment]
     path = os.path.join(d, f"insd{rate}.sock")
     out = os.path.join(d, f"insd{rate}.npy")
     loop = asyncio.new_event_loop()
@@ -294,7 +295,7 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
         proc.wait(30)
         asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
     finally:
-        srv_mod._Client.write_now = orig_write  # type: ignore[method-assign]
+        srv_mod._write = orig_write
         loop.call_soon_threadsafe(loop.stop)
         t.join(10)
         loop.close()
@@ -305,8 +306,8 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
     a = np.array([[*st, int(r[3]), int(r[2])] for r, st in full], dtype=np.int64)
     stages = [
         ("direct: tick -> the publisher called (the bench stamps the batch)", 0, 1),
-        ("direct: the bench builds the Pose; publish_now: lock, encode, offer", 1, 2),
-        ("direct: write_now: checks + os.write (may include the client's wakeup)", 2, 3),
+        ("direct: the bench builds the Pose; publish_now: lock, encode, checks", 1, 2),
+        ("direct: os.write (may include the client's wakeup)", 2, 3),
         ("direct: os.write returned -> client's recv returned (kernel, client wakeup)", 3, 4),
         ("direct: client: decode the frame, hand the pose out", 4, 5),
         ("direct: total, tick -> pose in the client's hand", 0, 5),

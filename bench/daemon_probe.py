@@ -4,7 +4,8 @@
 
 Wraps (in this process only, nothing in the package changes) the simulator's `read`,
 `ReconnectingSource._read_coalesced`, `Daemon._push_direct`, `Pipeline.newest`,
-`Daemon._process`, `PoseServer.publish_now` and `_Client.write_now`, and saves one row per batch the
+`Daemon._process`, `PoseServer.publish_now` / `publish_pose_now` and the server's `_write`
+(its os.write to a client), and saves one row per batch the
 device thread handled: the batch's newest reading stamp, then when each stage began
 and ended (see `COLUMNS`). `bench_daemon` joins them with the client's receive times
 by the pose's `t_ns`. The wrappers cost ~1 us each, so these runs give a breakdown,
@@ -29,8 +30,8 @@ COLUMNS = (
     "newest_out",
     "process_in",
     "process_out",  # feed + record + bookkeeping of every reading in the batch
-    "publish_in",  # PoseServer.publish_now entered (the last call, if two)
-    "write_in",  # _Client.write_now entered (poses encoded and offered)
+    "publish_in",  # PoseServer.publish_(pose_)now entered (the last call, if two)
+    "write_in",  # the server's os.write called (poses encoded and offered)
     "write_out",  # os.write returned
     "push_out",  # _push_direct returned (state, recorder flush, tick check)
     "readings",  # how many readings the batch had
@@ -98,7 +99,18 @@ def main(out: str, argv: list[str]) -> None:
     pipeline.Pipeline.newest = newest  # type: ignore[method-assign]
     wrap(service.Daemon, "_process", "process_in", "process_out")
     wrap(server.PoseServer, "publish_now", "publish_in", None)
-    wrap(server._Client, "write_now", "write_in", "write_out")
+    wrap(server.PoseServer, "publish_pose_now", "publish_in", None)
+    orig_write = server._write
+
+    def write(fd: int, data: bytes) -> int:
+        if threading.get_ident() != tid[0]:
+            return orig_write(fd, data)
+        cur["write_in"] = now()
+        n = orig_write(fd, data)
+        cur["write_out"] = now()
+        return n
+
+    server._write = write  # type: ignore[assignment]
     orig_push = service.Daemon._push_direct
 
     def push(self: service.Daemon, batch: list[object]) -> bool:

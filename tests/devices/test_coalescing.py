@@ -13,6 +13,7 @@ from __future__ import annotations
 import itertools
 import statistics
 
+from trackballd.devices import base
 from trackballd.devices.base import ReconnectingSource
 from trackballd.devices.readings import DeviceInfo, DeviceStatus, Reading, RelativeMotion
 from trackballd.devices.sim.device import SimulatedDevice, VirtualClock
@@ -168,3 +169,13 @@ def test_a_window_longer_than_the_kernel_queue_is_cut_to_the_device_rate() -> No
     dev, source, moved = _run_hidraw_like(50)
     assert dev.dropped == 0 and moved == dev.reports
     assert source._window_ns(dev) == 100_000_000
+
+
+def test_on_the_real_clock_a_short_window_is_slept_out_and_loses_nothing() -> None:
+    """A window of at most `_SHORT_WAIT_S` is a plain sleep, not an Event wait: the
+    batches still come once a window, whole, and stop() still ends the reading."""
+    window = 0.001
+    assert window <= base._SHORT_WAIT_S
+    batches = _run(8000, window, 0.3, real=True)
+    assert _seqs_are_whole(batches)
+    assert statistics.median(len(b) for b in batches) >= 4  # ~8 a window

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import threading
 
+import pytest
+
 from trackballd.controller import Pose
 from trackballd.stream import protocol as P
 from trackballd.stream.client import PoseClient
@@ -99,3 +101,60 @@ def test_publish_now_after_close_is_a_no_op(make_server) -> None:
     h.close()
     h.server.publish_now([(pose(1), 0)])
     assert h.server.published == 0
+
+
+def test_publish_pose_now_gives_each_client_what_it_subscribed_to(make_server) -> None:
+    """The one-pose path writes straight to a plain client; a filtered one still gets
+    only its targets (through `offer`), and both see the poses in publish order."""
+    h = make_server()
+    plain = RawClient(h.path)
+    plain.hello()
+    only2 = RawClient(h.path)
+    only2.hello()
+    only2.send(P.encode_subscribe(7, 0, P.target_mask([2])))
+    ack = only2.next_event(lambda e: isinstance(e, P.Ack))  # subscribed before publishing
+    assert ack.request_id == 7
+    h.wait_clients(2)
+    for i in range(1, 7):
+        h.server.publish_pose_now(pose(i, target=1 + i % 2), 0)
+    got_plain: list[Pose] = []
+    while len(got_plain) < 6:
+        got_plain += [e for e in plain.read_some() if isinstance(e, Pose)]
+    assert [(p.seq, p.target) for p in got_plain] == [(i, 1 + i % 2) for i in range(1, 7)]
+    got2: list[Pose] = []
+    while len(got2) < 3:
+        got2 += [e for e in only2.read_some() if isinstance(e, Pose)]
+    assert [(p.seq, p.target) for p in got2] == [(1, 2), (3, 2), (5, 2)]
+    plain.close()
+    only2.close()
+
+
+def test_publish_pose_now_counts_what_the_publisher_superseded(make_server) -> None:
+    h = make_server()
+    c = RawClient(h.path)
+    c.hello()
+    h.wait_clients(1)
+    for i in range(1, 4):
+        h.server.publish_pose_now(pose(i), 2)
+    got: list[Pose] = []
+    while len(got) < 3:
+        got += [e for e in c.read_some() if isinstance(e, Pose)]
+    info = h.lt.call(h.server.client_info)[0]
+    assert info.superseded == 6
+    assert [p.seq for p in got] == [1, 2, 3] and h.server.published == 3
+    c.close()
+
+
+def test_publish_pose_now_refuses_a_pose_the_wire_cannot_carry(make_server) -> None:
+    h = make_server()
+    c = PoseClient(h.path, reconnect=False)
+    c.connect(5)
+    h.wait_clients(1)
+    bad = Pose(-1, 0, "sim0", 1, pose(1).rbt)  # seq is u64 on the wire
+    with pytest.raises(ValueError, match="not encodable"):
+        h.server.publish_pose_now(bad, 0)
+    assert h.server.published == 0
+    h.server.publish_pose_now(pose(2), 0)
+    p = c.recv(5)
+    assert p is not None and p.seq == 2  # the stream goes on, nothing torn
+    c.close()

@@ -476,20 +476,23 @@ class Daemon:
             # would read their poses (no recording, no inertia), not made at all.
             ahead = None
             advanced = False
-            if self._may_go_ahead(batch):
-                pl = self.pipeline
-                if self.recorder is None:
-                    ahead = pl.newest(batch, advance=True)
-                    advanced = ahead is not None
-                if ahead is None:
-                    ahead = pl.newest(batch)
+            if self.newest_first and batch:
+                runner = self.runners.get(batch[0].device_id)
+                # Not a stale device's batch: its "data again" goes out before its poses.
+                if runner is not None and not runner.stats.stale:
+                    pl = self.pipeline
+                    if self.recorder is None:
+                        ahead = pl.newest(batch, advance=True)
+                        advanced = ahead is not None
+                    if ahead is None:
+                        ahead = pl.newest(batch)
             if ahead is None:
                 for r in batch:
                     if type(r) is DeviceStatus:
                         return False
             else:  # (all of it motion: no status to leave to the loop)
                 try:
-                    server.publish_now([(ahead[0], ahead[1] - 1)])  # type: ignore[union-attr]
+                    server.publish_pose_now(ahead[0], ahead[1] - 1)  # type: ignore[union-attr]
                 except Exception:
                     log.exception("publishing poses failed")
                 # The write woke the client, likely onto this CPU (a socket write is a
@@ -521,12 +524,6 @@ class Daemon:
                     with contextlib.suppress(RuntimeError):
                         loop.call_soon_threadsafe(self._ask_tick)
             return True
-
-    def _may_go_ahead(self, batch: list[Reading]) -> bool:
-        """Whether the batch's newest pose may go out before the batch is fed. Not a stale
-        device's batch: its "data again" goes out before its poses."""
-        runner = self.runners.get(batch[0].device_id) if batch else None
-        return runner is not None and not runner.stats.stale and self.newest_first
 
     def _ahead_was_right(self, ahead: tuple[Pose, int]) -> bool:
         """Feeding gave the pose sent ahead, and nothing else to send. Otherwise (a bug in

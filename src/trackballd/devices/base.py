@@ -112,6 +112,9 @@ STABLE_S = 5.0
 """A device counts as back (the backoff starts again from its first delay) only after it
 has stayed open this long: one that opens and then fails at once keeps backing off."""
 
+# A coalescing window up to this long is slept out plainly (`_wait_window`).
+_SHORT_WAIT_S = 0.002
+
 
 class ReconnectingSource:
     """Reads a device forever: `lost` on failure, reopen with backoff, `connected` again.
@@ -253,6 +256,15 @@ class ReconnectingSource:
         self.clock.sleep(seconds)
         return self._stop.is_set()
 
+    def _wait_window(self, seconds: float) -> bool:
+        """`_wait` for a coalescing window: a plain sleep when it is short, since
+        `Event.wait` costs several us of Python a call, once per batch, and a stop() then
+        waits at most `_SHORT_WAIT_S` for the sleep to end."""
+        if seconds <= _SHORT_WAIT_S and type(self.clock) is SystemClock:
+            time.sleep(seconds)
+            return self._stop.is_set()
+        return self._wait(seconds)
+
     def _window_ns(self, dev: Device) -> int:
         """The coalescing window for this device now: `coalesce_s`, or less for a device
         that would otherwise overflow its OS queue within one window."""
@@ -301,7 +313,7 @@ class ReconnectingSource:
         c = self._window_ns(dev)
         if self._busy:
             now = self.clock.monotonic_ns()
-            if now < self._next_due_ns and self._wait((self._next_due_ns - now) / 1e9):
+            if now < self._next_due_ns and self._wait_window((self._next_due_ns - now) / 1e9):
                 return []
         batch = dev.read(self.read_timeout_s)
         now = self.clock.monotonic_ns()
@@ -316,7 +328,7 @@ class ReconnectingSource:
             first = batch[0].t_ns
             if now - c < first <= now:  # stamped on this clock (not a test's virtual one)
                 due = max(due, first + c)
-            if not self._wait((due - now) / 1e9):
+            if not self._wait_window((due - now) / 1e9):
                 try:
                     batch.extend(dev.read(0.0))
                 except DeviceLost as e:

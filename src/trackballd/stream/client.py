@@ -1,6 +1,6 @@
 """`PoseClient`: a synchronous pose-stream client for the viewer and scripts.
 
-Plain sockets and `poll`, no asyncio: a render loop calls `latest()` once a
+Plain blocking sockets, no asyncio: a render loop calls `latest()` once a
 frame (never blocks, drains everything pending, newest pose per target); a
 script iterates (`for pose in client`) and gets every pose the server sent,
 in order. Server errors surface as `ProtocolError`. With `reconnect=True`
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import contextlib
 import os
-import select
 import socket
+import struct
 import threading
 import time
 from collections import deque
@@ -33,6 +33,26 @@ from .paths import default_socket_path, parse_hostport
 # per call: ~30 us against ~5 us for `recv_into` (80-byte reads over a socketpair, this VM).
 _RECV_SIZE = 1 << 18
 _MIN_SILENCE_S = 0.3
+# Reads wait in one blocking recv_into bounded by SO_RCVTIMEO, not poll() then a read:
+# one syscall and one wakeup per pose instead of two (or three: a Python socket timeout
+# polls again inside recv), ~5-7 us a pose on this VM (bench/results/stream.md). The
+# timeout is set only when the wait is under it or twice it, to the largest
+# power-of-two milliseconds not above the wait: at worst a wait ends early (by less than
+# half) and the caller waits again.
+_TIMEVAL = struct.Struct("@ll")
+_DONTWAIT: int = getattr(socket, "MSG_DONTWAIT", 0)
+
+
+def _quantize_wait(wait_s: float) -> float:
+    """The receive timeout to arm for a wait of `wait_s` (> 0): a power-of-two count of
+    milliseconds not above it (the same for most waits, so the option is seldom set),
+    or the wait itself under 2 ms (at least 1 us: a zero timeout would mean forever)."""
+    if wait_s < 0.002:
+        return max(wait_s, 1e-6)
+    ms = 1 << (int(wait_s * 1000).bit_length() - 1)
+    return ms / 1000.0
+
+
 _NO_RETRY = frozenset(
     {P.ErrorCode.AUTH_FAILED, P.ErrorCode.UNSUPPORTED_VERSION, P.ErrorCode.BAD_HELLO}
 )
@@ -124,7 +144,7 @@ class PoseClient:
         self._backoff = _Backoff(*backoff_s)
 
         self._sock: socket.socket | None = None
-        self._poll = select.poll()
+        self._rcvtimeo = 0.0  # SO_RCVTIMEO armed on the socket (0: none yet)
         self._conn = P.ClientConnection()
         self._welcome: P.Welcome | None = None
         self._hb_timeout: float | None = None
@@ -229,24 +249,26 @@ class PoseClient:
             self._lost(e.strerror or str(e))
             return
         try:
-            sock.settimeout(self._io_timeout)  # bounds sendall; reads go through poll
+            sock.settimeout(self._io_timeout)
             sock.sendall(P.encode_hello(self._token))
+            # From here the socket blocks: SO_SNDTIMEO bounds a send, SO_RCVTIMEO a read.
+            sock.settimeout(None)
+            sec = int(self._io_timeout)
+            tv = _TIMEVAL.pack(sec, int((self._io_timeout - sec) * 1e6))
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, tv)
+            self._rcvtimeo = 0.0
         except OSError as e:
             sock.close()
             self._lost(e.strerror or str(e))
             return
         self._sock = sock
         self._conn = P.ClientConnection()
-        self._poll = select.poll()
-        self._poll.register(sock.fileno(), select.POLLIN)
         self._last_rx = time.monotonic()
         self._lost_reason = None
         self._goodbye = None
 
     def _lost(self, reason: str) -> None:
         if self._sock is not None:
-            with contextlib.suppress(KeyError, ValueError, OSError):
-                self._poll.unregister(self._sock.fileno())
             self._sock.close()
             self._sock = None
         self._welcome = None
@@ -265,7 +287,7 @@ class PoseClient:
         if sock is None:
             return
         with contextlib.suppress(OSError):
-            sock.shutdown(socket.SHUT_RDWR)  # wakes a poll() in another thread
+            sock.shutdown(socket.SHUT_RDWR)  # wakes a recv blocked in another thread
         if not self._busy:
             self._lost("closed")
 
@@ -289,15 +311,15 @@ class PoseClient:
         if sock is None:
             return False
         try:
-            ready = self._poll.poll(max(0, int(timeout * 1000 + 0.999)) if timeout > 0 else 0)
-        except (OSError, ValueError):
-            ready = [(0, select.POLLNVAL)]
-        if not ready:
-            return False
-        try:
-            n = sock.recv_into(self._rbuf)
+            if timeout > 0:
+                armed = self._rcvtimeo
+                if timeout < armed or armed * 2.0 <= timeout:
+                    self._arm(sock, timeout)
+                n = sock.recv_into(self._rbuf)
+            else:
+                n = sock.recv_into(self._rbuf, 0, _DONTWAIT)
         except (BlockingIOError, InterruptedError, TimeoutError):
-            return False
+            return False  # the timeout (EAGAIN), or a signal: the caller looks again
         except OSError as e:
             self._lost(e.strerror or str(e))
             return True
@@ -326,6 +348,15 @@ class PoseClient:
             else:
                 self._event(ev)
         return True
+
+    def _arm(self, sock: socket.socket, timeout: float) -> None:
+        """SO_RCVTIMEO for a wait of `timeout` s (`_quantize_wait`)."""
+        t = _quantize_wait(timeout)
+        sec = int(t)
+        sock.setsockopt(
+            socket.SOL_SOCKET, socket.SO_RCVTIMEO, _TIMEVAL.pack(sec, int((t - sec) * 1e6))
+        )
+        self._rcvtimeo = t
 
     def _event(self, ev: P.ClientEvent) -> None:
         """Everything but poses (`_pump` queues those itself)."""

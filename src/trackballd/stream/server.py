@@ -50,6 +50,16 @@ log = logging.getLogger(__name__)
 
 ControlHandler = Callable[[P.ControlMessage], Awaitable[None] | None]
 
+# The direct path's write to a client socket (a module name, so the bench's stage probe
+# can stamp it).
+_write = os.write
+# The per-pose path's names, bound once (protocol.py explains why).
+_pack_pose = P._pack_pose_frame
+_SYNC = P.SYNC
+_POSE_TYPE = P._POSE_TYPE
+_POSE_LEN = P._POSE_LEN
+_POSE_FRAME_SIZE = P.POSE_FRAME_SIZE
+
 _RELIABLE_CAP = 1024  # frames; device table + status + replies a client may be behind on
 _CONTROL_QUEUE_CAP = 32  # control messages waiting for an async handler before reads pause
 _CLOSE_GRACE_S = 0.5
@@ -249,7 +259,7 @@ class _Client(asyncio.Protocol):
         frames.clear()
         self.frames_sent += count
         try:
-            n = os.write(self.fd, data)
+            n = _write(self.fd, data)
         except (BlockingIOError, InterruptedError):
             n = 0
         except OSError:
@@ -553,10 +563,74 @@ class PoseServer:
         with self._lock:
             if self._closed:
                 return
+            if len(poses) == 1:
+                self._publish_one_now(*poses[0])
+                return
             for pose, superseded in poses:
                 self._publish(pose, superseded)
             for c in self._open:
                 c.write_now()
+
+    def publish_pose_now(self, pose: Pose, superseded: int = 0) -> None:
+        """`publish_now([(pose, superseded)])` without building the list (the daemon's
+        per-batch call)."""
+        with self._lock:
+            if not self._closed:
+                self._publish_one_now(pose, superseded)
+
+    def _publish_one_now(self, pose: Pose, superseded: int) -> None:
+        """One pose published and written, lock held: `_publish` then each client's
+        `write_now`, inlined for the usual client (nothing else pending, writable, no
+        filter or rate limit), which gets the frame in one os.write of its own; any other
+        goes through `offer` and `write_now`. Same frames, same order, same counts."""
+        idx = self._device_index.get(pose.device_id)
+        if idx is None:
+            idx = self._add_device(pose.device_id)
+        (tx, ty, tz), (w, x, y, z) = pose.rbt
+        target = pose.target
+        seq = pose.seq
+        try:
+            frame = _pack_pose(_SYNC, _POSE_TYPE, _POSE_LEN, seq, pose.t_ns, idx, target,
+                               tx, ty, tz, w, x, y, z)  # fmt: skip
+        except struct.error:
+            frame = P.encode_pose_of(pose, idx)  # raises the ValueError that says why
+        last = self._last_pose
+        last.pop(target, None)
+        last[target] = frame
+        self._last_seq = seq
+        self.published += 1
+        write = _write
+        for c in self._open:
+            if (
+                c.pending
+                or c.reliable
+                or c.heartbeat is not None
+                or c.filtered
+                or c.paused
+                or c.closing
+                or c.spill
+                or c.min_interval
+                or c.fd < 0
+            ):
+                c.offer(target, frame, superseded)
+                c.write_now()
+                continue
+            t = c.transport
+            if t is None or t.get_write_buffer_size() or t.is_closing():
+                c.offer(target, frame, superseded)
+                c.write_now()
+                continue
+            c.superseded += superseded
+            c.frames_sent += 1
+            try:
+                n = write(c.fd, frame)
+            except (BlockingIOError, InterruptedError):
+                n = 0
+            except OSError:
+                n = 0  # a dead peer: the loop's write of the tail finds out and drops it
+            if n < _POSE_FRAME_SIZE:
+                c.spill = frame[n:]
+                self._dirty()
 
     def _publish(self, pose: Pose, superseded: int) -> None:
         idx = self._device_index.get(pose.device_id)
