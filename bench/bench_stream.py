@@ -37,6 +37,7 @@ import numpy as np
 
 from bench.common import table
 from trackballd.controller import Pose
+from trackballd.controller.pose import new_pose
 from trackballd.geometry import RigTForm
 from trackballd.stream.client import PoseClient
 from trackballd.stream.server import PoseServer
@@ -138,6 +139,19 @@ def _run_bare(rate: int, d: str) -> np.ndarray:
     return np.load(out)
 
 
+def _publish_now(server: PoseServer, batch: list[tuple[int, int]], ident: RigTForm) -> None:
+    """As the daemon's device thread publishes: one pose (the usual wakeup) with
+    `publish_pose_now`, several with `publish_now`; poses built as the pipeline builds
+    them (`new_pose`, not the dataclass __init__)."""
+    if len(batch) == 1:
+        seq, tick_ns = batch[0]
+        server.publish_pose_now(new_pose(seq, tick_ns, "bench", 1, ident))
+    else:
+        server.publish_now(
+            [(new_pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
+        )
+
+
 def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, dict[int, int], int]:
     path = os.path.join(d, f"srv{rate}{direct}.sock")
     out = os.path.join(d, f"srv{rate}{direct}.npy")
@@ -154,14 +168,14 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
     def publish_batch(batch: list[tuple[int, int]]) -> None:
         for seq, tick_ns in batch:
             published[seq] = time.monotonic_ns()
-            server.publish(Pose(seq, tick_ns, "bench", 1, ident))
+            server.publish(new_pose(seq, tick_ns, "bench", 1, ident))
         server.flush()  # as the daemon's drain does: written now, not a loop turn later
 
     def publish_now(batch: list[tuple[int, int]]) -> None:
         t = time.monotonic_ns()
         for seq, _ in batch:
             published[seq] = t
-        server.publish_now([(Pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch])
+        _publish_now(server, batch, ident)
 
     n = _produce(
         rate,
@@ -212,7 +226,7 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
         def publish_batch(batch: list[tuple[int, int]]) -> None:
             for seq, tick_ns in batch:
                 a = now()
-                server.publish(Pose(seq, tick_ns, "bench", 1, ident))
+                server.publish(new_pose(seq, tick_ns, "bench", 1, ident))
                 stamps[seq] = [tick_ns, a, now()]
             server.flush()
 
@@ -286,9 +300,7 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
             a = now()
             for seq, tick_ns in batch:
                 stamps[seq] = [tick_ns, a]
-            server.publish_now(
-                [(Pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
-            )
+            _publish_now(server, batch, ident)
 
         n = _produce(rate, publish_now, time.monotonic() + DURATION_S)
         loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))

@@ -92,6 +92,15 @@ def _is_loopback(host: str) -> bool:
 class _Client(asyncio.Protocol):
     """One connection. Server-owned state; all methods run on the server's loop."""
 
+    # Slots: the per-pose path reads a dozen of these per client, often from cold caches.
+    __slots__ = (
+        "server", "kind", "peer", "conn", "transport", "open", "was_open", "closing",
+        "pending", "reliable", "heartbeat", "paused", "paused_since", "connected_at",
+        "frames_sent", "superseded", "errors_sent", "subscription", "filtered",
+        "min_interval", "next_send", "timer", "controls", "control_busy", "reading_paused",
+        "fd", "spill",
+    )  # fmt: skip
+
     def __init__(self, server: PoseServer, kind: str) -> None:
         self.server = server
         self.kind = kind
