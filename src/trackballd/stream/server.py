@@ -94,11 +94,33 @@ class _Client(asyncio.Protocol):
 
     # Slots: the per-pose path reads a dozen of these per client, often from cold caches.
     __slots__ = (
-        "server", "kind", "peer", "conn", "transport", "open", "was_open", "closing",
-        "pending", "reliable", "heartbeat", "paused", "paused_since", "connected_at",
-        "frames_sent", "superseded", "errors_sent", "subscription", "filtered",
-        "min_interval", "next_send", "timer", "controls", "control_busy", "reading_paused",
-        "fd", "spill",
+        "closing",
+        "conn",
+        "connected_at",
+        "control_busy",
+        "controls",
+        "errors_sent",
+        "fd",
+        "filtered",
+        "frames_sent",
+        "heartbeat",
+        "kind",
+        "min_interval",
+        "next_send",
+        "open",
+        "paused",
+        "paused_since",
+        "peer",
+        "pending",
+        "reading_paused",
+        "reliable",
+        "server",
+        "spill",
+        "subscription",
+        "superseded",
+        "timer",
+        "transport",
+        "was_open",
     )  # fmt: skip
 
     def __init__(self, server: PoseServer, kind: str) -> None:
