@@ -511,9 +511,11 @@ STAGES = [
     ("`_push_direct`: lock, checks", "push_in", "newest_in"),
     ("`Pipeline.newest`: the newest pose from the summed counts, before feeding",
      "newest_in", "newest_out"),
-    ("to `publish_now`", "newest_out", "publish_in"),
-    ("`publish_now`: encode the pose, offer it to each client", "publish_in", "write_in"),
-    ("`write_now`: the frame to the socket (os.write)", "write_in", "write_out"),
+    ("to `publish_pose_now`", "newest_out", "publish_in"),
+    ("`publish_pose_now`: lock, encode the pose, check the client can take it now",
+     "publish_in", "write_in"),
+    ("os.write: the frame to the client's socket (the syscall wakes the client)",
+     "write_in", "write_out"),
     ("os.write returned -> the client's recv returned (kernel, client wakeup)",
      "write_out", "client_rx"),
     ("client: decode, the pose in the caller's hand (PoseClient)", "client_rx", "client_out"),
@@ -530,7 +532,7 @@ STAGES = [
 STAGES_FED_FIRST = [
     ("`_push_direct` to `_process` (lock, checks, `newest` says no)", "push_in", "process_in"),
     ("`_process`: feed + bookkeeping, every reading of the batch", "process_in", "process_out"),
-    ("newest poses to `publish_now`", "process_out", "publish_in"),
+    ("newest poses to `publish_now` / `publish_pose_now`", "process_out", "publish_in"),
     ("total, reading stamped -> pose in the client's hand", "reading_t_ns", "client_out"),
 ]
 
