@@ -37,6 +37,7 @@ import numpy as np
 
 from bench.common import table
 from trackballd.controller import Pose
+from trackballd.controller.pose import new_pose
 from trackballd.geometry import RigTForm
 from trackballd.stream.client import PoseClient
 from trackballd.stream.server import PoseServer
@@ -138,6 +139,19 @@ def _run_bare(rate: int, d: str) -> np.ndarray:
     return np.load(out)
 
 
+def _publish_now(server: PoseServer, batch: list[tuple[int, int]], ident: RigTForm) -> None:
+    """As the daemon's device thread publishes: one pose (the usual wakeup) with
+    `publish_pose_now`, several with `publish_now`; poses built as the pipeline builds
+    them (`new_pose`, not the dataclass __init__)."""
+    if len(batch) == 1:
+        seq, tick_ns = batch[0]
+        server.publish_pose_now(new_pose(seq, tick_ns, "bench", 1, ident))
+    else:
+        server.publish_now(
+            [(new_pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
+        )
+
+
 def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, dict[int, int], int]:
     path = os.path.join(d, f"srv{rate}{direct}.sock")
     out = os.path.join(d, f"srv{rate}{direct}.npy")
@@ -154,14 +168,14 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
     def publish_batch(batch: list[tuple[int, int]]) -> None:
         for seq, tick_ns in batch:
             published[seq] = time.monotonic_ns()
-            server.publish(Pose(seq, tick_ns, "bench", 1, ident))
+            server.publish(new_pose(seq, tick_ns, "bench", 1, ident))
         server.flush()  # as the daemon's drain does: written now, not a loop turn later
 
     def publish_now(batch: list[tuple[int, int]]) -> None:
         t = time.monotonic_ns()
         for seq, _ in batch:
             published[seq] = t
-        server.publish_now([(Pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch])
+        _publish_now(server, batch, ident)
 
     n = _produce(
         rate,
@@ -212,7 +226,7 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
         def publish_batch(batch: list[tuple[int, int]]) -> None:
             for seq, tick_ns in batch:
                 a = now()
-                server.publish(Pose(seq, tick_ns, "bench", 1, ident))
+                server.publish(new_pose(seq, tick_ns, "bench", 1, ident))
                 stamps[seq] = [tick_ns, a, now()]
             server.flush()
 
@@ -255,20 +269,21 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
     from trackballd.stream import server as srv_mod
 
     stamps: dict[int, list[int]] = {}  # seq -> [tick, publish_now in, write in, write out]
-    orig_write = srv_mod._Client.write_now
+    orig_write = srv_mod._write
     now = time.monotonic_ns
 
-    def write_now(self: srv_mod._Client) -> None:
-        seqs = [struct.unpack_from("<Q", f, 4)[0] for f in self.pending.values() if len(f) == 80]
+    def write(fd: int, data: bytes) -> int:
         t0 = now()
-        orig_write(self)
+        n = orig_write(fd, data)
         t1 = now()
-        for sq in seqs:
-            st = stamps.get(sq)
-            if st is not None and len(st) == 2:
-                st += [t0, t1]
+        for off in range(0, len(data) - 79, 80):
+            if data[off + 1] == 2:  # a POSE frame (the stream here is poses only)
+                st = stamps.get(struct.unpack_from("<Q", data, off + 4)[0])
+                if st is not None and len(st) == 2:
+                    st += [t0, t1]
+        return n
 
-    srv_mod._Client.write_now = write_now  # type: ignore[method-assign]
+    srv_mod._write = write  # type: ignore[assignment]
     path = os.path.join(d, f"insd{rate}.sock")
     out = os.path.join(d, f"insd{rate}.npy")
     loop = asyncio.new_event_loop()
@@ -285,16 +300,14 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
             a = now()
             for seq, tick_ns in batch:
                 stamps[seq] = [tick_ns, a]
-            server.publish_now(
-                [(Pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
-            )
+            _publish_now(server, batch, ident)
 
         n = _produce(rate, publish_now, time.monotonic() + DURATION_S)
         loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
         proc.wait(30)
         asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
     finally:
-        srv_mod._Client.write_now = orig_write  # type: ignore[method-assign]
+        srv_mod._write = orig_write
         loop.call_soon_threadsafe(loop.stop)
         t.join(10)
         loop.close()
@@ -305,8 +318,8 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
     a = np.array([[*st, int(r[3]), int(r[2])] for r, st in full], dtype=np.int64)
     stages = [
         ("direct: tick -> the publisher called (the bench stamps the batch)", 0, 1),
-        ("direct: the bench builds the Pose; publish_now: lock, encode, offer", 1, 2),
-        ("direct: write_now: checks + os.write (may include the client's wakeup)", 2, 3),
+        ("direct: the bench builds the Pose; publish_now: lock, encode, checks", 1, 2),
+        ("direct: os.write (may include the client's wakeup)", 2, 3),
         ("direct: os.write returned -> client's recv returned (kernel, client wakeup)", 3, 4),
         ("direct: client: decode the frame, hand the pose out", 4, 5),
         ("direct: total, tick -> pose in the client's hand", 0, 5),
