@@ -27,8 +27,10 @@ try:
     rc = main(sys.argv[2:])
 except SystemExit as e:
     rc = e.code
+import os
 with open(out, "w") as f:
     f.write("\\n".join(sorted(sys.modules)))
+    f.write("\\nOPENBLAS_NUM_THREADS=" + os.environ.get("OPENBLAS_NUM_THREADS", "unset"))
 raise SystemExit(rc)
 """
 
@@ -36,13 +38,19 @@ raise SystemExit(rc)
 HEAVY = {"numpy", "pydantic", "asyncio", "hid", "hidraw", "serial", "moderngl", "glfw", "PIL"}
 
 
-def _modules(tmp_path: Path, *args: str) -> tuple[set[str], subprocess.CompletedProcess[str]]:
+def _modules(
+    tmp_path: Path, *args: str, env: dict[str, str] | None = None
+) -> tuple[set[str], subprocess.CompletedProcess[str]]:
+    """The modules loaded by `trackballd ARGS...`, and one more line: the value of
+    OPENBLAS_NUM_THREADS in its environment at the end ("OPENBLAS_NUM_THREADS=...")."""
     out = tmp_path / "modules.txt"
+    full = cli_env(tmp_path)
+    full.pop("OPENBLAS_NUM_THREADS", None)
     p = subprocess.run(
         [sys.executable, "-c", _PROBE, str(out), *args],
         capture_output=True,
         text=True,
-        env=cli_env(tmp_path),
+        env={**full, **(env or {})},
         cwd=tmp_path,
         timeout=120,
     )
@@ -90,6 +98,32 @@ def test_replay_to_npz_imports_what_replay_needs(tmp_path) -> None:
     assert not mods & HEAVY - {"numpy"}, sorted(mods & HEAVY)
     unused = ("config", "daemon", "stream", "viewer", "devices.hid", "devices.serial")
     assert not [m for m in _ours(mods) for u in unused if m.startswith(f"trackballd.{u}")]
+    # nor the other formats' parsers, the hotplug watcher's sockets, the recorder (a log
+    # without controls) or pathlib: what a log's replay does not run is not imported
+    assert (
+        not {
+            "trackballd.devices.formats.hidrecorder",
+            "trackballd.devices.formats.serialrec",
+            "trackballd.devices.hotplug",
+            "trackballd.devices.urls",
+            "trackballd.record.recorder",
+            "socket",
+            "pathlib",
+            "queue",
+        }
+        & mods
+    ), sorted(mods)
+    # and numpy's OpenBLAS starts one thread, not one a core: the replay calls no BLAS
+    assert "OPENBLAS_NUM_THREADS=1" in mods
+
+
+def test_replay_keeps_the_users_openblas_threads(tmp_path) -> None:
+    log = capture_sim(tmp_path, "sim://demo?rate=1000", seconds=0.3)
+    mods, p = _modules(
+        tmp_path, "replay", str(log), "--out", "p.npz", env={"OPENBLAS_NUM_THREADS": "3"}
+    )
+    assert p.returncode == 0, p.stderr
+    assert "OPENBLAS_NUM_THREADS=3" in mods
 
 
 def test_replay_with_a_config_file_loads_the_schema(tmp_path) -> None:

@@ -15,11 +15,13 @@ import os
 import threading
 import time
 from collections.abc import Callable, Iterator
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from ..errors import DeviceError, DeviceLost, UnsupportedDevice
-from .hotplug import HotplugWatcher, open_watcher
 from .readings import DeviceInfo, DeviceStatus, Reading, Status
+
+if TYPE_CHECKING:  # (hotplug's sockets are imported where a watcher is opened)
+    from .hotplug import HotplugWatcher
 
 log = logging.getLogger(__name__)
 
@@ -175,6 +177,8 @@ class ReconnectingSource:
         # cannot be woken by the kernel).
         poll_s = _hotplug_poll_s() if hotplug_poll_s is None else hotplug_poll_s
         if hotplug == "auto":
+            from .hotplug import open_watcher  # (sockets: not for what has no device)
+
             real = isinstance(self.clock, SystemClock)
             hotplug = open_watcher if real and poll_s > 0 else None
         assert not isinstance(hotplug, str), hotplug

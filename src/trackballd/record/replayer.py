@@ -40,7 +40,6 @@ import json
 import logging
 import math
 import os
-import queue
 import threading
 import time
 from bisect import bisect_left
@@ -68,7 +67,6 @@ from ..devices.readings import RelativeMotion
 from ..errors import LogFormatError, RecordingError, TrackballdError
 from .forked import ForkedSegments, PoseCount
 from .npzfile import write_npz
-from .recorder import apply_control
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -89,6 +87,8 @@ def _overlapped(gen: Iterator[T]) -> Generator[T, None, None]:
 
     An exception in `gen` is raised here, at its place in the order; closing this
     generator (the consumer stopped early) stops the thread at its next value."""
+    import queue  # (here: only this mode needs it)
+
     q: queue.Queue[Any] = queue.Queue(_AHEAD)
     stop = threading.Event()
 
@@ -504,6 +504,8 @@ class Replayer:
 
     # -- pieces shared by both modes ------------------------------------------------
     def _control(self, rec: ControlRecord, sink: PoseSink, line: int) -> None:
+        from .recorder import apply_control  # (here: a log of readings only needs none of it)
+
         try:
             new, poses = apply_control(self.pipeline, rec, self.recording.path)
         except (ValueError, KeyError, TypeError) as e:

@@ -53,7 +53,6 @@ import time
 import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, BinaryIO, TextIO
 
 import numpy as np
@@ -970,6 +969,8 @@ class BufferedFileWriter:
         clock: Callable[[], int] = time.monotonic_ns,
         autoflush: bool = False,
     ) -> None:
+        from pathlib import Path  # (here: reading a log needs none of it)
+
         self.path = Path(path)
         self.flush_interval_ns = flush_interval_ns
         self.clock = clock

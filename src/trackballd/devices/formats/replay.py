@@ -40,15 +40,12 @@ import math
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 from ...errors import DescriptorError, DeviceError, LogFormatError, ReportError, UnsupportedDevice
 from ..base import Clock, SystemClock
 from ..readings import DeviceInfo, DeviceStatus, Reading, Status
-from ..urls import DeviceURL, url_flag
 from . import DEFAULT_MAX_PAUSE_MS
-from .hidrecorder import HidRecording, HidRecordingDevice, parse_hid_recording
 from .logfile import (
     Block,
     ControlRecord,
@@ -60,7 +57,15 @@ from .logfile import (
     iter_log,
     iter_log_file,
 )
-from .serialrec import SerialRecording, is_serial_recording, parse_serial_recording
+
+# hid-recorder and serialrec are read only when a file is one, and URLs only for the
+# replay:// device: imported where they are used (an offline replay's start-up is ~10 ms
+# shorter without them)
+TYPE_CHECKING = False  # not typing's: see trackballd._lazy
+if TYPE_CHECKING:
+    from ..urls import DeviceURL
+    from .hidrecorder import HidRecording, HidRecordingDevice
+    from .serialrec import SerialRecording
 
 log = logging.getLogger(__name__)
 
@@ -89,6 +94,8 @@ def detect_format(path: str | os.PathLike[str], head: str | None = None) -> str:
             return "log"
         # a JSON first line that is not our header: let the log reader say why
         return "log"
+    from .serialrec import is_serial_recording
+
     if is_serial_recording(head):
         return "serial"
     from .evdevrec import sniff  # evemu and libinput record: before hid (E:, N:, I:)
@@ -277,6 +284,7 @@ def _open_hid(path: str, skip_bad: bool) -> Recording:
     from ..hid.decoder import KIND_NONE, HidDecoder
     from ..hid.descriptor import ReportDescriptor
     from ..hid.profiles import profile_for
+    from .hidrecorder import parse_hid_recording
 
     text = _read_text(path)
     stats = ReadStats()
@@ -383,6 +391,7 @@ def _serial_options(rec: SerialRecording, path: str) -> dict[str, Any]:
 
 def _open_serial(path: str, skip_bad: bool) -> Recording:
     from ..serial.decoders import decoder_for
+    from .serialrec import parse_serial_recording
 
     text = _read_text(path)
     rec = parse_serial_recording(text, path, skip_bad=skip_bad)
@@ -510,7 +519,7 @@ class ReplayDevice:
         self._end_reported = False
         self._last_stamp = 0
         self._info = DeviceInfo(
-            device_id, f"replay of {Path(self.path).name}", "unknown", url=self.url
+            device_id, f"replay of {os.path.basename(self.path)}", "unknown", url=self.url
         )
 
     @property
@@ -528,7 +537,7 @@ class ReplayDevice:
         if self.source_device is not None and known and self.source_device not in known:
             # Retrying cannot help: the recording holds no such device (0 readings forever).
             raise UnsupportedDevice(
-                f"replay: {Path(self.path).name} has no device {self.source_device!r}; "
+                f"replay: {os.path.basename(self.path)} has no device {self.source_device!r}; "
                 f"it holds {', '.join(known)}"
             )
         kinds = [d.kind for d in rec.devices if d.kind != "unknown"]
@@ -538,7 +547,7 @@ class ReplayDevice:
                 for d in rec.devices
                 if d.device_id == self.source_device and d.kind != "unknown"
             ]
-        name = f"replay of {Path(self.path).name} ({rec.format}"
+        name = f"replay of {os.path.basename(self.path)} ({rec.format}"
         name += (
             ")"
             if self.speed == 1.0
@@ -633,7 +642,7 @@ class ReplayDevice:
                 note = ""
                 if self.source_device is not None and self.passes == 1 and not self._ids:
                     note = f"; it holds no reading of device {self.source_device!r}"
-                    log.warning("%s: %s: %s", self.device_id, Path(self.path).name, note[2:])
+                    log.warning("%s: %s: %s", self.device_id, os.path.basename(self.path), note[2:])
                 if rec.stats.skipped or rec.stats.bad_reports:
                     note += (
                         f"; {len(rec.stats.skipped)} bad line(s) skipped, "
@@ -642,7 +651,7 @@ class ReplayDevice:
                 return [
                     DeviceStatus(
                         Status.STALE,
-                        f"end of recording {Path(self.path).name}{note}",
+                        f"end of recording {os.path.basename(self.path)}{note}",
                         t_ns=max(self._last_stamp, now if self.speed is not None else 0),
                         seq=self._seq,
                         device_id=self.device_id,
@@ -724,4 +733,6 @@ __all__ = [
 
 
 def _replay_flag(key: str, value: str) -> bool:
+    from ..urls import url_flag
+
     return url_flag("replay", key, value)
