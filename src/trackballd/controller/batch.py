@@ -328,6 +328,10 @@ class _Out:
             seq[:k], t_ns[:k], target[:k] = self.seq[:k], self.t_ns[:k], self.target[:k]
             t[:k], q[:k] = self.t[:k], self.q[:k]
         self.seq, self.t_ns, self.target, self.t, self.q = seq, t_ns, target, t, q
+        # flat views for `add_poses`: a Python number stored through a memoryview costs
+        # ~40 ns, through numpy's indexing ~1 us (a row of t or q from a tuple: more)
+        self._views: tuple[Any, ...] = (t_ns.data, target.data, t.reshape(-1).data,
+                                        q.reshape(-1).data)  # fmt: skip
 
     def reserve(self, k: int) -> slice:
         if self.n + k > len(self.seq):
@@ -340,12 +344,13 @@ class _Out:
         if not poses:
             return
         sl = self.reserve(len(poses))
+        t_ns, target, tv, qv = self._views
         for i, p in zip(range(sl.start, sl.stop), poses, strict=True):
-            self.seq[i] = p.seq
-            self.t_ns[i] = p.t_ns
-            self.target[i] = p.target
-            self.t[i] = p.rbt.t
-            self.q[i] = p.rbt.r
+            # (seq: `result` numbers every row)
+            t_ns[i] = p.t_ns
+            target[i] = p.target
+            (tv[3 * i], tv[3 * i + 1], tv[3 * i + 2]), r = p.rbt
+            qv[4 * i], qv[4 * i + 1], qv[4 * i + 2], qv[4 * i + 3] = r
 
     def result(self, last_seq: int) -> PoseBatch:
         """Every row took the pipeline's next seq in order: number them in one pass."""
@@ -378,20 +383,27 @@ class _Run:
         self.cyv = self.cy.data
         self.moving = (dx != 0) | (dy != 0)
         self.t_ns = batch.t_ns[c0:c1]
+        self._lens: memoryview = memoryview(b"")
+        self._lens_gain: float | None = None
 
-    def lengths(self, i0: int, i1: int, gain: float) -> memoryview:
-        """The cursor's path length over readings i0..i0+k-1 (k = 0..i1-i0), in pixels, for
-        a cursor moving `gain` pixels a count on either axis. A memoryview: indexing it
-        gives floats, so bisect works on it, and it is made without a float per reading
-        (`tolist` was a third of the crossing search; a crossing probes a dozen)."""
-        dx, dy = self.dx[i0:i1], self.dy[i0:i1]
-        x = dx * dx
-        x += dy * dy
-        a = np.empty(i1 - i0 + 1)
-        a[0] = 0.0
-        np.cumsum(np.sqrt(x), out=a[1:])
-        a *= gain
-        return a.data
+    def lengths(self, gain: float) -> memoryview:
+        """The cursor's path length from the chunk's start to each position (k = 0..c1-c0:
+        after k readings), in pixels, for a cursor moving `gain` pixels a count on either
+        axis; made once a chunk (the gain cannot change within a batch). A memoryview:
+        indexing it gives floats, so bisect works on it, and it is made without a float
+        per reading (`tolist` was a third of the crossing search; a crossing probes a
+        dozen). Its rounding, ~1e-16 of the running sum per reading, is within the margin
+        `_crossings` keeps (1e-11 of the sum at the span's end)."""
+        if self._lens_gain != gain:
+            dx, dy = self.dx, self.dy
+            x = dx * dx
+            x += dy * dy
+            a = np.empty(len(dx) + 1)
+            a[0] = 0.0
+            np.cumsum(np.sqrt(x), out=a[1:])
+            a *= gain
+            self._lens, self._lens_gain = a.data, gain
+        return self._lens
 
     def reading(self, j: int) -> RelativeMotion:
         return self.batch.reading(self.c0 + j)
@@ -707,9 +719,8 @@ def _crossings(
     # every position before the first with L_k >= L_m + D is inside: the search jumps
     # there (bisect) and tests it exactly; a few jumps per re-anchoring, none missed.
     # The margin covers the rounding of L and of |o_m|. (|sx| = |sy|: the gain.)
-    lens = run.lengths(i0, i1, abs(sx))  # lens[k]: from position i0 to i0 + k
-    n = i1 - i0
-    rad = d.radius - (1e-6 + 1e-11 * lens[-1] + 1e-12 * d.radius)
+    lens = run.lengths(abs(sx))  # lens[p]: from the chunk's start to position p
+    rad = d.radius - (1e-6 + 1e-11 * lens[i1] + 1e-12 * d.radius)
     ux, uy = dev.ux, dev.uy
     cxs = run.cxv  # the counts at each position of the chunk, as Python ints
     cys = run.cyv
@@ -721,8 +732,8 @@ def _crossings(
     rim = rims.append
     sqrt = math.sqrt
     bisect = bisect_left
-    end = n + 1
-    pos = 0
+    end = i1 + 1  # positions i0..i1 of the chunk: after 0..i1-i0 of the span's readings
+    pos = i0
     omx = ux + sx * dev.nx  # the cursor at pos
     omy = uy + sy * dev.ny
     while True:
@@ -732,13 +743,13 @@ def _crossings(
         if hi < end:
             k = bisect(lens, x, pos + 1, hi)
             if k == hi:
-                k = bisect(lens, x, hi)
+                k = bisect(lens, x, hi, end)
         else:
-            k = bisect(lens, x, pos + 1)
-        if k > n:
+            k = bisect(lens, x, pos + 1, end)
+        if k == end:
             break  # the rest of the span stays inside
-        bx_ = cxs[i0 + k]
-        by_ = cys[i0 + k]
+        bx_ = cxs[k]
+        by_ = cys[k]
         ox = ux + sx * (bx_ - bx)
         oy = uy + sy * (by_ - by)
         if ox * ox + oy * oy <= r2:
@@ -746,10 +757,10 @@ def _crossings(
             omx = ox
             omy = oy
             continue
-        j = k - 1  # the reading that crossed
-        if j:
-            px = ux + sx * (cxs[i0 + j] - bx)
-            py = uy + sy * (cys[i0 + j] - by)
+        j = k - 1  # the position before the reading that crossed
+        if j != i0:
+            px = ux + sx * (cxs[j] - bx)
+            py = uy + sy * (cys[j] - by)
         else:
             px = dev.ox
             py = dev.oy
@@ -786,13 +797,13 @@ def _crossings(
         uy = oy
         bx = bx_
         by = by_
-        put((bx, by, ux, uy, j, len(rims) >> 1))
+        put((bx, by, ux, uy, j - i0, len(rims) >> 1))
         pos = k
         omx = ux
         omy = uy
     # the scalar state after the span, exactly as feed leaves it
-    nx = cxs[i0 + n] - bx
-    ny = cys[i0 + n] - by
+    nx = cxs[i1] - bx
+    ny = cys[i1] - by
     if rims:
         dev.ux, dev.uy = ux, uy
     dev.nx, dev.ny = nx, ny

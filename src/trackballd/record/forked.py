@@ -53,6 +53,7 @@ import mmap
 import os
 import signal
 import struct
+from array import array
 from collections import deque
 from collections.abc import Callable, Iterator
 from typing import IO, Any
@@ -147,20 +148,18 @@ def _pack_jobs(jobs: list[Any], r0: int, p0: int) -> bytes:
     positions from p0, how many segment and rotation numbers, the key's flags, the
     frame's length), then all the float64 (each job's key's numbers, its segments, its
     rotations). The segments' counts and indices are integers below 2^53: float64 holds
-    them exactly, and `_free_group` reads them as float64 anyway."""
-    ints: list[int] = []
-    floats: list[float] = []
+    them exactly, and `_free_group` reads them as float64 anyway. In the machine's byte
+    order (the child is a fork of this process), through `array`: a Python number an
+    element, where `struct.pack(*floats)` took ~4x as long."""
+    ints = array("q")
+    floats = array("d")
     for (hyper, trackball, eye, r2, inv_r, sx, sy, m0), a, b, i0, i1, segs, bl in jobs:
-        ints += (a - r0, b - r0, i0 - p0, i1 - p0, len(segs), len(bl),
-                 int(hyper) | int(trackball) << 1 | int(eye) << 2, len(m0))  # fmt: skip
-        floats += (r2, inv_r, sx, sy, *m0)
-        floats += segs
-        floats += bl
-    return b"".join((
-        _JOBS_HEAD.pack(len(jobs), len(floats)),
-        struct.pack(f"<{len(ints)}q", *ints),
-        struct.pack(f"<{len(floats)}d", *floats),
-    ))  # fmt: skip
+        ints.extend((a - r0, b - r0, i0 - p0, i1 - p0, len(segs), len(bl),
+                     int(hyper) | int(trackball) << 1 | int(eye) << 2, len(m0)))  # fmt: skip
+        floats.extend((r2, inv_r, sx, sy, *m0))
+        floats.extend(segs)
+        floats.extend(bl)
+    return b"".join((_JOBS_HEAD.pack(len(jobs), len(floats)), ints, floats))
 
 
 def _unpack_jobs(ring: mmap.mmap, at: int) -> list[Any]:
@@ -190,8 +189,12 @@ def _run_job(ring: mmap.mmap, off: int) -> None:
     free_rotations(q, cx, cy, moving, _unpack_jobs(ring, at))
 
 
+class _ParentGone(Exception):
+    """The parent closed its end while the child waited for a slot."""
+
+
 def _child(
-    segments: Iterator[tuple[str, Any, Any]],
+    segments: Callable[..., Iterator[tuple[str, Any, Any]]],
     stats: ReadStats,
     fraction: Callable[[], float],
     out: IO[bytes],
@@ -257,8 +260,24 @@ def _child(
         posted += data.count(_POST)
         return bool(data)
 
+    handed: list[Any] = [None]  # the slot `alloc` handed out, until its rows are sent
+
+    def alloc(n: int) -> Any:
+        """The next slot as (7, n) int64, for the parse to decode a run's columns into (no
+        copy of them afterwards), or None if they do not fit in one; waits for a free
+        slot (serving jobs meanwhile). Everything parsed before the run is sent first."""
+        if 56 * n > SLOT_BYTES:
+            return None
+        flush_items()
+        while slot - int(released[0]) >= SLOTS:
+            if not wait():
+                raise _ParentGone
+        off = _HEADER + (slot % SLOTS) * SLOT_BYTES
+        handed[0] = np.frombuffer(ring, np.int64, 7 * n, off).reshape(7, n)
+        return handed[0]
+
     try:
-        for kind, a, b in segments:
+        for kind, a, b in segments(alloc=alloc):
             if kind is not _ROWS:
                 tp = type(b)
                 if tp is PoseBlock:
@@ -277,6 +296,12 @@ def _child(
                     flush_items()
                 continue
             flush_items()
+            if b is handed[0]:  # decoded into the slot already
+                handed[0] = None
+                send({"k": "rows", "d": a, "slot": slot % SLOTS, "n": b.shape[1]})
+                slot += 1
+                out.flush()
+                continue
             cols: np.ndarray[Any, Any] = np.ascontiguousarray(b, np.int64)
             n = cols.shape[1]
             if cols.nbytes > SLOT_BYTES:
@@ -294,6 +319,8 @@ def _child(
             out.flush()
         flush_items()
         send({"k": "end", "r": stats.records})
+    except _ParentGone:
+        return
     except BaseException as e:  # handed to the parent, raised there in order
         with contextlib.suppress(BaseException):  # the parent is gone: nothing to tell
             flush_items()
@@ -316,7 +343,7 @@ class ForkedSegments:
 
     def __init__(
         self,
-        segments: Callable[[], Iterator[tuple[str, Any, Any]]],
+        segments: Callable[..., Iterator[tuple[str, Any, Any]]],
         stats: ReadStats,
         fraction: Callable[[], float],
         *,
@@ -359,7 +386,7 @@ class ForkedSegments:
                 os.close(r)
                 os.close(ww)
                 with os.fdopen(w, "wb", buffering=1 << 16) as out:
-                    _child(segments(), stats, fraction, out, wr, self._ring, keep, self._jobring)
+                    _child(segments, stats, fraction, out, wr, self._ring, keep, self._jobring)
             except BaseException:
                 code = 1
             finally:

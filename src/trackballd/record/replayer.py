@@ -579,14 +579,18 @@ class Replayer:
 
     # -- offline --------------------------------------------------------------------
     def _segments(
-        self, should_stop: Callable[[], bool] = lambda: False
+        self,
+        should_stop: Callable[[], bool] = lambda: False,
+        alloc: Callable[[int], NDArray[np.int64] | None] | None = None,
     ) -> Iterator[tuple[str, Any, Any]]:
         """The recording, parsed, in order: (_ROWS, device, columns) for a run of relative
         readings (cut after the block that brings it to `max_run` readings or more; (7, N)
         int64, `REL_COLUMNS`), (_ITEM, line, record) for anything else. Pure parsing: it
         touches neither the pipeline nor the stats, so it may run in another thread than
         the one that feeds. `should_stop` is asked after every `RelRun` (at most a read
-        chunk of blocks) and every 256 other records."""
+        chunk of blocks) and every 256 other records. `alloc(n)`, if given, is where a
+        run of n readings made only of blocks is decoded to ((7, n) int64, or None: a new
+        array): the forked parser's shared slot (no copy into it afterwards)."""
         parts: list[NDArray[np.int64]] = []
         loose: list[tuple[int, int, int, int, int, int, int]] = []
         raws: list[bytes] = []
@@ -606,6 +610,14 @@ class Replayer:
 
         def rows() -> NDArray[np.int64] | None:
             nonlocal run_n
+            if alloc is not None and raws and not parts and not loose:
+                into = alloc(sum(lens))
+                if into is not None:
+                    decode_rel_columns(raws, lens, out=into)
+                    raws.clear()
+                    lens.clear()
+                    run_n = 0
+                    return into
             settle()
             run_n = 0
             if not parts:

@@ -165,9 +165,12 @@ def decode_rel_blocks(raws: list[bytes]) -> NDArray[np.int64]:
 _JOIN = 32  # blocks joined at a time by decode_rel_columns (~90 KB at 50 readings a block)
 
 
-def decode_rel_columns(raws: list[bytes], lengths: list[int] | None = None) -> NDArray[np.int64]:
+def decode_rel_columns(
+    raws: list[bytes], lengths: list[int] | None = None, out: NDArray[np.int64] | None = None
+) -> NDArray[np.int64]:
     """`decode_rel_blocks`, transposed: (7, N), each column contiguous (what the batch path
     takes without a copy). `lengths`: each block's readings, if known (else from `raws`).
+    `out`: the (7, N) int64 array to decode into (else a new one), returned.
 
     The blocks are joined and transposed into the columns `_JOIN` at a time: a small join
     stays in the cache and in malloc's heap, where joining a whole run (megabytes) took
@@ -177,7 +180,13 @@ def decode_rel_columns(raws: list[bytes], lengths: list[int] | None = None) -> N
     block (int64 wraps modulo 2^64 both ways, so this is exact for any values)."""
     if lengths is None:
         lengths = [len(r) // 56 for r in raws]
-    cols = np.empty((7, sum(lengths)), np.int64)
+    n = sum(lengths)
+    if out is None:
+        cols = np.empty((7, n), np.int64)
+    elif out.shape != (7, n) or out.dtype != np.int64:
+        raise ValueError(f"out is {out.dtype} {out.shape}, the blocks decode to int64 (7, {n})")
+    else:
+        cols = out
     pos = 0
     for i in range(0, len(raws), _JOIN):
         part = raws[i] if len(raws) == 1 else b"".join(raws[i : i + _JOIN])
