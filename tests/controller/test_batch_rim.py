@@ -309,3 +309,23 @@ def test_slow_drift_crosses_far_from_the_last_anchor(case):
     batch = RelativeBatch(DEV, np.arange(n) + 1, dx, dy, np.zeros(n, np.int64), np.ones(n, int))
     pl = assert_same(cfg, batch)
     assert pl._device(DEV).ux != 0.0  # it did re-anchor
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_spans_late_in_a_long_chunk(case):
+    # drags of 20-400 readings, a release between them, across a whole chunk of the batch
+    # path (its path lengths are summed once a chunk): spans start anywhere in it, some
+    # crossing on their very first reading, ~tens of thousands of pixels from its start
+    cfg = config(*case, gain=3.0)
+    rng = np.random.default_rng(23)
+    n = 20_000
+    ang = np.cumsum(rng.normal(0, 0.08, n))
+    dx = np.rint(15 * np.cos(ang)).astype(np.int64)
+    dy = np.rint(15 * np.sin(ang)).astype(np.int64)
+    bt = np.ones(n, np.int64)
+    i = 0
+    while i < n:
+        i += int(rng.integers(20, 400))
+        bt[i : i + 1] = 0
+    batch = RelativeBatch(DEV, np.arange(n) + 1, dx, dy, np.zeros(n, np.int64), bt)
+    assert_same(cfg, batch)

@@ -274,3 +274,43 @@ def test_blocks_one_by_one_give_the_same_columns(tmp_path) -> None:
     for kind, a, b in Replayer(rec, PipelineConfig(), max_run=120)._segments():
         segs.append((kind, a, b))
     _same((segs, rec.stats.skipped, None), _reference(p, 120, False))
+
+
+@pytest.mark.parametrize("max_run", [1 << 16, 120])
+def test_runs_decoded_into_the_callers_arrays(tmp_path, max_run) -> None:
+    """`alloc(n)` (the forked parser's shared slot): a run made only of blocks is decoded
+    into the array it returns and handed out as that array; other runs, and any when it
+    returns None, come as new arrays; the columns are the text reader's either way."""
+    p = _write(tmp_path, _lines(6))
+    want = _reference(p, max_run, False)
+    given: list[np.ndarray] = []
+
+    def alloc(n: int) -> np.ndarray:
+        given.append(np.full((7, n), -1, np.int64))
+        return given[-1]
+
+    got = _segments(p, max_run, False, alloc=alloc)
+    _same(got, want)
+    rows = [b for k, _, b in got[0] if k == "rows"]
+    assert len(given) > 10
+    assert sum(any(b is g for g in given) for b in rows) == len(given)  # each one handed out
+    assert len(given) < len(rows)  # runs with loose readings: not through alloc
+    _same(_segments(p, max_run, False, alloc=lambda n: None), want)
+
+
+def test_decode_rel_columns_into_an_array() -> None:
+    rng = np.random.default_rng(8)
+    blocks = [_rows(rng, n, 10**12 + 10**9 * i, 1 + 1000 * i) for i, n in enumerate((3, 50, 1))]
+    raws = []
+    for b in blocks:  # a block's bytes, as `encode_rel_block` packs them before zlib
+        a = b.astype("<i8")
+        a[1:, :2] = a[1:, :2] - a[:-1, :2]
+        raws.append(a.tobytes())
+    want = logfile.decode_rel_columns(raws)
+    assert (want == np.concatenate(blocks).T).all()
+    out = np.zeros((7, 54), np.int64)
+    assert logfile.decode_rel_columns(raws, [3, 50, 1], out=out) is out
+    assert (out == want).all()
+    for bad in (np.zeros((7, 53), np.int64), np.zeros((7, 54), np.float64)):
+        with pytest.raises(ValueError, match="decode to int64"):
+            logfile.decode_rel_columns(raws, out=bad)

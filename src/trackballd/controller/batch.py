@@ -659,6 +659,7 @@ def commit_chain(d: _Drag, rims: Sequence[float]) -> list[float]:
     trackball = d.mode == "trackball"
     eye = d.target == EYE_TARGET
     m = d.m9
+    m0, m1, _, m3, m4, _, m6, m7, _ = m  # (locals: the frame only turns for the eye)
     bw, bx, by, bz = d.b
     bs: list[float] = []
     put = bs.extend
@@ -681,9 +682,9 @@ def commit_chain(d: _Drag, rims: Sequence[float]) -> list[float]:
             mw = vz
             mx = -vy
             my = vx
-        wx = m[0] * mx + m[1] * my
-        wy = m[3] * mx + m[4] * my
-        wz = m[6] * mx + m[7] * my
+        wx = m0 * mx + m1 * my
+        wy = m3 * mx + m4 * my
+        wz = m6 * mx + m7 * my
         qw = mw * bw - wx * bx - wy * by - wz * bz
         qx = mw * bx + bw * wx + wy * bz - wz * by
         qy = mw * by + bw * wy + wz * bx - wx * bz
@@ -695,6 +696,7 @@ def commit_chain(d: _Drag, rims: Sequence[float]) -> list[float]:
         bz = qz * n
         if eye:  # the eye's frame turns with it
             m = _matrix((bw, bx, by, bz), -1.0)
+            m0, m1, _, m3, m4, _, m6, m7, _ = m
             put((bw, bx, by, bz, *m))
         else:
             put((bw, bx, by, bz))
