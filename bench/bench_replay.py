@@ -337,18 +337,20 @@ def _e2e_process(log: Path, mode: bool | str) -> tuple[float, float]:
 
 
 _STARTUP = (
-    "import trackballd.cli.main, trackballd.cli.record_cmds, trackballd.record.replayer, "
-    "trackballd.devices.formats.replay"
+    "import logging, trackballd.cli.main, trackballd.cli.record_cmds, "
+    "trackballd.devices.formats.replay, trackballd.record.replayer, trackballd.record.configjson"
 )
 
 
 def _startup() -> float:
-    """Wall seconds of a fresh Python importing what `trackballd replay` imports."""
+    """Wall seconds of a fresh Python importing what `trackballd replay` imports (with
+    OpenBLAS's one thread, as the command sets it)."""
     import subprocess
     import sys
 
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1")}
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", _STARTUP], check=True)
+    subprocess.run([sys.executable, "-c", _STARTUP], check=True, env=env)
     return time.perf_counter() - t0
 
 

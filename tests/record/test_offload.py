@@ -251,11 +251,12 @@ def test_jobs_go_to_the_child_as_plain_numbers_and_come_back_the_same() -> None:
     ring = mmap.mmap(-1, len(blob) + 8)
     ring[8 : 8 + len(blob)] = blob
     got = forked._unpack_jobs(ring, 8)
-    want = [
-        (k, a - 4, b - 4, i - 2, j - 2, [float(x) for x in s], b_) for k, a, b, i, j, s, b_ in jobs
-    ]
-    assert got == want
+    want = [(k, a - 4, b - 4, i - 2, j - 2, s, b_) for k, a, b, i, j, s, b_ in jobs]
+    assert [g[:5] for g in got] == [w[:5] for w in want]
     for g, w in zip(got, want, strict=True):  # to the bit: -0.0, subnormals
-        assert np.array(g[5] + g[6]).tobytes() == np.array(w[5] + w[6], np.float64).tobytes()
+        # the segments and rotations as float64 arrays (views of the ring, no float each)
+        assert g[5].dtype == g[6].dtype == np.float64
+        assert g[5].tobytes() == np.array(w[5], np.float64).tobytes()
+        assert g[6].tobytes() == np.array(w[6], np.float64).tobytes()
         assert np.array(g[0][3:7] + g[0][7]).tobytes() == np.array(w[0][3:7] + w[0][7]).tobytes()
         assert all(type(x) is bool for x in g[0][:3])

@@ -204,10 +204,12 @@ def _qmul(
 def _qmul_into(
     o: F64, aw: Any, ax: Any, ay: Any, az: Any, bw: Any, bx: Any, by: Any, bz: Any, t: F64
 ) -> None:
-    """o[:, 0..3] = a b (Hamilton), in `_qmul`'s order of operations, without temporaries
-    (`t`: scratch of o's length, none of the inputs)."""
+    """o[:, 0..3] = a b (Hamilton), in `_qmul`'s order of operations (`t`: scratch of o's
+    length, none of the inputs). Each component is summed in a contiguous array and then
+    stored in its column of o: the 16 operations on o's strided columns took ~1.3x as
+    long."""
     mul = np.multiply
-    w, x, y, z = o[:, 0], o[:, 1], o[:, 2], o[:, 3]
+    w, x, y, z = (np.empty_like(t) for _ in range(4))
     mul(aw, bw, out=w)
     w -= mul(ax, bx, out=t)
     w -= mul(ay, by, out=t)
@@ -224,6 +226,7 @@ def _qmul_into(
     z += mul(bw, az, out=t)
     z += mul(ax, by, out=t)
     z -= mul(ay, bx, out=t)
+    o[:, 0], o[:, 1], o[:, 2], o[:, 3] = w, x, y, z
 
 
 def prefix_products(
@@ -862,18 +865,26 @@ def _free_poses(out: _Out, run: _Run) -> None:
         _free_group(out, run, key, jobs)
 
 
+def _floats(parts: list[Any]) -> F64:
+    """Lists of floats (a job as `_rotate_span` makes it) or float64 arrays (as the forked
+    parser unpacks one: views of its ring), joined into one float64 array."""
+    if parts and isinstance(parts[0], np.ndarray):
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+    flat: list[float] = []
+    for x in parts:
+        flat += x
+    return np.fromiter(flat, np.float64, len(flat))
+
+
 def _free_group(out: _Out, run: _Run, key: Any, jobs: list[Any]) -> None:
     hyper, trackball, eye, r2, inv_r, sx, sy, m0 = key
     w = 13 if eye else 4
-    segs: list[float] = []
-    bl: list[float] = []
-    nsegs: list[int] = []
-    nbs: list[int] = []
-    for _, _, _, _, _, sg_, bl_ in jobs:
-        segs += sg_
-        bl += bl_
-        nsegs.append(len(sg_) // 6)
-        nbs.append(len(bl_) // w)
+    sgs = [j[5] for j in jobs]
+    bls = [j[6] for j in jobs]
+    nsegs = [len(x) // 6 for x in sgs]
+    nbs = [len(x) // w for x in bls]
+    segs = _floats(sgs)
+    bl = _floats(bls)
     nj = len(jobs)
     cols = np.array([j[1:5] for j in jobs], np.intp).T  # row start, stop, i0, i1
     r0s, r1s, i0s, i1s = cols[0], cols[1], cols[2], cols[3]
@@ -882,15 +893,13 @@ def _free_group(out: _Out, run: _Run, key: Any, jobs: list[Any]) -> None:
     # b (and the eye's frame, which turns with b) before the segment, repeated over its
     # rows (its moving readings). The counts are exact in float64, so (counts - anchor)
     # is the integer feed multiplies by s.
-    sg = np.fromiter(segs, np.float64, len(segs)).reshape(nseg, 6)
+    sg = segs.reshape(nseg, 6)
     jid = np.repeat(np.arange(nj), nsegs)
     base = np.zeros(nj, np.intp)
     np.cumsum(nbs[:-1], out=base[1:])
     tab = np.empty((nseg, 4 + w))
     tab[:, :4] = sg[:, :4]
-    tab[:, 4:] = np.fromiter(bl, np.float64, len(bl)).reshape(-1, w)[
-        base[jid] + sg[:, 5].astype(np.intp)
-    ]
+    tab[:, 4:] = bl.reshape(-1, w)[base[jid] + sg[:, 5].astype(np.intp)]
     starts = i0s[jid] + sg[:, 4].astype(np.intp)
     ends = np.empty_like(starts)
     ends[:-1] = starts[1:]

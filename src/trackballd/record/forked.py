@@ -146,38 +146,49 @@ def _job_size(nb: int, npos: int, nrows: int) -> int:
 def _pack_jobs(jobs: list[Any], r0: int, p0: int) -> bytes:
     """A chunk's `out.free` jobs as numbers: for each, 8 int64 (its rows from r0, its
     positions from p0, how many segment and rotation numbers, the key's flags, the
-    frame's length), then all the float64 (each job's key's numbers, its segments, its
-    rotations). The segments' counts and indices are integers below 2^53: float64 holds
-    them exactly, and `_free_group` reads them as float64 anyway. In the machine's byte
-    order (the child is a fork of this process), through `array`: a Python number an
-    element, where `struct.pack(*floats)` took ~4x as long."""
-    ints = array("q")
-    floats = array("d")
-    for (hyper, trackball, eye, r2, inv_r, sx, sy, m0), a, b, i0, i1, segs, bl in jobs:
-        ints.extend((a - r0, b - r0, i0 - p0, i1 - p0, len(segs), len(bl),
-                     int(hyper) | int(trackball) << 1 | int(eye) << 2, len(m0)))  # fmt: skip
-        floats.extend((r2, inv_r, sx, sy, *m0))
-        floats.extend(segs)
-        floats.extend(bl)
-    return b"".join((_JOBS_HEAD.pack(len(jobs), len(floats)), ints, floats))
+    frame's length); then the float64: every job's key's numbers, then all the jobs'
+    segments, then all their rotations (so `_unpack_jobs` hands them over as views, no
+    float a number). The segments' counts and indices are integers below 2^53: float64
+    holds them exactly, and `_free_group` reads them as float64 anyway. In the machine's
+    byte order (the child is a fork of this process), through `array.fromlist` (~19 ns a
+    number; `struct.pack(*floats)` ~24, `array.extend` ~45)."""
+    ints: list[int] = []
+    keys: list[float] = []
+    segs = array("d")
+    bls = array("d")
+    for (hyper, trackball, eye, r2, inv_r, sx, sy, m0), a, b, i0, i1, sg, bl in jobs:
+        ints += (a - r0, b - r0, i0 - p0, i1 - p0, len(sg), len(bl),
+                 int(hyper) | int(trackball) << 1 | int(eye) << 2, len(m0))  # fmt: skip
+        keys += (r2, inv_r, sx, sy, *m0)
+        segs.fromlist(sg)
+        bls.fromlist(bl)
+    head = _JOBS_HEAD.pack(len(jobs), len(keys) + len(segs) + len(bls))
+    return b"".join((head, array("q", ints), array("d", keys), segs, bls))
 
 
 def _unpack_jobs(ring: mmap.mmap, at: int) -> list[Any]:
-    """`_pack_jobs`' jobs again, as `out.free` holds them (the key's numbers as floats)."""
+    """`_pack_jobs`' jobs again, as `out.free` holds them (the key's numbers as floats),
+    their segments and rotations as float64 views of the ring."""
     nj, nf = _JOBS_HEAD.unpack_from(ring, at)
     at += _JOBS_HEAD.size
     ints = np.frombuffer(ring, np.int64, 8 * nj, at).tolist()
-    fl = np.frombuffer(ring, np.float64, nf, at + 64 * nj).tolist()
+    at += 64 * nj
+    nk = sum(4 + ints[8 * j + 7] for j in range(nj))
+    ns = sum(ints[8 * j + 4] for j in range(nj))
+    keys = np.frombuffer(ring, np.float64, nk, at).tolist()
+    segs = np.frombuffer(ring, np.float64, ns, at + 8 * nk)
+    bls = np.frombuffer(ring, np.float64, nf - nk - ns, at + 8 * (nk + ns))
     jobs = []
-    k = 0
+    k = s0 = b0 = 0
     for j in range(nj):
-        a, b, i0, i1, ns, nb, flags, nm = ints[8 * j : 8 * j + 8]
-        r2, inv_r, sx, sy = fl[k : k + 4]
-        m0 = tuple(fl[k + 4 : k + 4 + nm])
+        a, b, i0, i1, n_s, n_b, flags, nm = ints[8 * j : 8 * j + 8]
+        r2, inv_r, sx, sy = keys[k : k + 4]
+        m0 = tuple(keys[k + 4 : k + 4 + nm])
         k += 4 + nm
         key = (bool(flags & 1), bool(flags & 2), bool(flags & 4), r2, inv_r, sx, sy, m0)
-        jobs.append((key, a, b, i0, i1, fl[k : k + ns], fl[k + ns : k + ns + nb]))
-        k += ns + nb
+        jobs.append((key, a, b, i0, i1, segs[s0 : s0 + n_s], bls[b0 : b0 + n_b]))
+        s0 += n_s
+        b0 += n_b
     return jobs
 
 
