@@ -10,7 +10,9 @@ parent every segment in order:
   the parent releases a slot when it asks for the next segment (the segment's arrays
   are views of the slot, valid until then) by counting it in the shared header and
   waking the child through a pipe (non-blocking on the parent's side: a full pipe
-  already holds a wake-up). Columns too big for a slot go through the message pipe.
+  already holds a wake-up). A run made only of blocks is decoded straight into its slot
+  (`Replayer._segments(alloc=...)`: no copy of its columns afterwards); columns too big
+  for a slot go through the message pipe.
 - everything else (records, errors, the lines skipped so far and the other read stats,
   how far the parse has got) as JSON through a pipe, in order (records as the log's
   own lines: see `_FRAME`).
