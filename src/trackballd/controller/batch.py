@@ -204,10 +204,12 @@ def _qmul(
 def _qmul_into(
     o: F64, aw: Any, ax: Any, ay: Any, az: Any, bw: Any, bx: Any, by: Any, bz: Any, t: F64
 ) -> None:
-    """o[:, 0..3] = a b (Hamilton), in `_qmul`'s order of operations, without temporaries
-    (`t`: scratch of o's length, none of the inputs)."""
+    """o[:, 0..3] = a b (Hamilton), in `_qmul`'s order of operations (`t`: scratch of o's
+    length, none of the inputs). Each component is summed in a contiguous array and then
+    stored in its column of o: the 16 operations on o's strided columns took ~1.3x as
+    long."""
     mul = np.multiply
-    w, x, y, z = o[:, 0], o[:, 1], o[:, 2], o[:, 3]
+    w, x, y, z = (np.empty_like(t) for _ in range(4))
     mul(aw, bw, out=w)
     w -= mul(ax, bx, out=t)
     w -= mul(ay, by, out=t)
@@ -224,6 +226,7 @@ def _qmul_into(
     z += mul(bw, az, out=t)
     z += mul(ax, by, out=t)
     z -= mul(ay, bx, out=t)
+    o[:, 0], o[:, 1], o[:, 2], o[:, 3] = w, x, y, z
 
 
 def prefix_products(
@@ -328,6 +331,10 @@ class _Out:
             seq[:k], t_ns[:k], target[:k] = self.seq[:k], self.t_ns[:k], self.target[:k]
             t[:k], q[:k] = self.t[:k], self.q[:k]
         self.seq, self.t_ns, self.target, self.t, self.q = seq, t_ns, target, t, q
+        # flat views for `add_poses`: a Python number stored through a memoryview costs
+        # ~40 ns, through numpy's indexing ~1 us (a row of t or q from a tuple: more)
+        self._views: tuple[Any, ...] = (t_ns.data, target.data, t.reshape(-1).data,
+                                        q.reshape(-1).data)  # fmt: skip
 
     def reserve(self, k: int) -> slice:
         if self.n + k > len(self.seq):
@@ -340,12 +347,13 @@ class _Out:
         if not poses:
             return
         sl = self.reserve(len(poses))
+        t_ns, target, tv, qv = self._views
         for i, p in zip(range(sl.start, sl.stop), poses, strict=True):
-            self.seq[i] = p.seq
-            self.t_ns[i] = p.t_ns
-            self.target[i] = p.target
-            self.t[i] = p.rbt.t
-            self.q[i] = p.rbt.r
+            # (seq: `result` numbers every row)
+            t_ns[i] = p.t_ns
+            target[i] = p.target
+            (tv[3 * i], tv[3 * i + 1], tv[3 * i + 2]), r = p.rbt
+            qv[4 * i], qv[4 * i + 1], qv[4 * i + 2], qv[4 * i + 3] = r
 
     def result(self, last_seq: int) -> PoseBatch:
         """Every row took the pipeline's next seq in order: number them in one pass."""
@@ -378,20 +386,27 @@ class _Run:
         self.cyv = self.cy.data
         self.moving = (dx != 0) | (dy != 0)
         self.t_ns = batch.t_ns[c0:c1]
+        self._lens: memoryview = memoryview(b"")
+        self._lens_gain: float | None = None
 
-    def lengths(self, i0: int, i1: int, gain: float) -> memoryview:
-        """The cursor's path length over readings i0..i0+k-1 (k = 0..i1-i0), in pixels, for
-        a cursor moving `gain` pixels a count on either axis. A memoryview: indexing it
-        gives floats, so bisect works on it, and it is made without a float per reading
-        (`tolist` was a third of the crossing search; a crossing probes a dozen)."""
-        dx, dy = self.dx[i0:i1], self.dy[i0:i1]
-        x = dx * dx
-        x += dy * dy
-        a = np.empty(i1 - i0 + 1)
-        a[0] = 0.0
-        np.cumsum(np.sqrt(x), out=a[1:])
-        a *= gain
-        return a.data
+    def lengths(self, gain: float) -> memoryview:
+        """The cursor's path length from the chunk's start to each position (k = 0..c1-c0:
+        after k readings), in pixels, for a cursor moving `gain` pixels a count on either
+        axis; made once a chunk (the gain cannot change within a batch). A memoryview:
+        indexing it gives floats, so bisect works on it, and it is made without a float
+        per reading (`tolist` was a third of the crossing search; a crossing probes a
+        dozen). Its rounding, ~1e-16 of the running sum per reading, is within the margin
+        `_crossings` keeps (1e-11 of the sum at the span's end)."""
+        if self._lens_gain != gain:
+            dx, dy = self.dx, self.dy
+            x = dx * dx
+            x += dy * dy
+            a = np.empty(len(dx) + 1)
+            a[0] = 0.0
+            np.cumsum(np.sqrt(x), out=a[1:])
+            a *= gain
+            self._lens, self._lens_gain = a.data, gain
+        return self._lens
 
     def reading(self, j: int) -> RelativeMotion:
         return self.batch.reading(self.c0 + j)
@@ -647,6 +662,7 @@ def commit_chain(d: _Drag, rims: Sequence[float]) -> list[float]:
     trackball = d.mode == "trackball"
     eye = d.target == EYE_TARGET
     m = d.m9
+    m0, m1, _, m3, m4, _, m6, m7, _ = m  # (locals: the frame only turns for the eye)
     bw, bx, by, bz = d.b
     bs: list[float] = []
     put = bs.extend
@@ -669,9 +685,9 @@ def commit_chain(d: _Drag, rims: Sequence[float]) -> list[float]:
             mw = vz
             mx = -vy
             my = vx
-        wx = m[0] * mx + m[1] * my
-        wy = m[3] * mx + m[4] * my
-        wz = m[6] * mx + m[7] * my
+        wx = m0 * mx + m1 * my
+        wy = m3 * mx + m4 * my
+        wz = m6 * mx + m7 * my
         qw = mw * bw - wx * bx - wy * by - wz * bz
         qx = mw * bx + bw * wx + wy * bz - wz * by
         qy = mw * by + bw * wy + wz * bx - wx * bz
@@ -683,6 +699,7 @@ def commit_chain(d: _Drag, rims: Sequence[float]) -> list[float]:
         bz = qz * n
         if eye:  # the eye's frame turns with it
             m = _matrix((bw, bx, by, bz), -1.0)
+            m0, m1, _, m3, m4, _, m6, m7, _ = m
             put((bw, bx, by, bz, *m))
         else:
             put((bw, bx, by, bz))
@@ -707,9 +724,8 @@ def _crossings(
     # every position before the first with L_k >= L_m + D is inside: the search jumps
     # there (bisect) and tests it exactly; a few jumps per re-anchoring, none missed.
     # The margin covers the rounding of L and of |o_m|. (|sx| = |sy|: the gain.)
-    lens = run.lengths(i0, i1, abs(sx))  # lens[k]: from position i0 to i0 + k
-    n = i1 - i0
-    rad = d.radius - (1e-6 + 1e-11 * lens[-1] + 1e-12 * d.radius)
+    lens = run.lengths(abs(sx))  # lens[p]: from the chunk's start to position p
+    rad = d.radius - (1e-6 + 1e-11 * lens[i1] + 1e-12 * d.radius)
     ux, uy = dev.ux, dev.uy
     cxs = run.cxv  # the counts at each position of the chunk, as Python ints
     cys = run.cyv
@@ -721,8 +737,8 @@ def _crossings(
     rim = rims.append
     sqrt = math.sqrt
     bisect = bisect_left
-    end = n + 1
-    pos = 0
+    end = i1 + 1  # positions i0..i1 of the chunk: after 0..i1-i0 of the span's readings
+    pos = i0
     omx = ux + sx * dev.nx  # the cursor at pos
     omy = uy + sy * dev.ny
     while True:
@@ -732,13 +748,13 @@ def _crossings(
         if hi < end:
             k = bisect(lens, x, pos + 1, hi)
             if k == hi:
-                k = bisect(lens, x, hi)
+                k = bisect(lens, x, hi, end)
         else:
-            k = bisect(lens, x, pos + 1)
-        if k > n:
+            k = bisect(lens, x, pos + 1, end)
+        if k == end:
             break  # the rest of the span stays inside
-        bx_ = cxs[i0 + k]
-        by_ = cys[i0 + k]
+        bx_ = cxs[k]
+        by_ = cys[k]
         ox = ux + sx * (bx_ - bx)
         oy = uy + sy * (by_ - by)
         if ox * ox + oy * oy <= r2:
@@ -746,10 +762,10 @@ def _crossings(
             omx = ox
             omy = oy
             continue
-        j = k - 1  # the reading that crossed
-        if j:
-            px = ux + sx * (cxs[i0 + j] - bx)
-            py = uy + sy * (cys[i0 + j] - by)
+        j = k - 1  # the position before the reading that crossed
+        if j != i0:
+            px = ux + sx * (cxs[j] - bx)
+            py = uy + sy * (cys[j] - by)
         else:
             px = dev.ox
             py = dev.oy
@@ -786,13 +802,13 @@ def _crossings(
         uy = oy
         bx = bx_
         by = by_
-        put((bx, by, ux, uy, j, len(rims) >> 1))
+        put((bx, by, ux, uy, j - i0, len(rims) >> 1))
         pos = k
         omx = ux
         omy = uy
     # the scalar state after the span, exactly as feed leaves it
-    nx = cxs[i0 + n] - bx
-    ny = cys[i0 + n] - by
+    nx = cxs[i1] - bx
+    ny = cys[i1] - by
     if rims:
         dev.ux, dev.uy = ux, uy
     dev.nx, dev.ny = nx, ny
@@ -849,18 +865,26 @@ def _free_poses(out: _Out, run: _Run) -> None:
         _free_group(out, run, key, jobs)
 
 
+def _floats(parts: list[Any]) -> F64:
+    """Lists of floats (a job as `_rotate_span` makes it) or float64 arrays (as the forked
+    parser unpacks one: views of its ring), joined into one float64 array."""
+    if parts and isinstance(parts[0], np.ndarray):
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+    flat: list[float] = []
+    for x in parts:
+        flat += x
+    return np.fromiter(flat, np.float64, len(flat))
+
+
 def _free_group(out: _Out, run: _Run, key: Any, jobs: list[Any]) -> None:
     hyper, trackball, eye, r2, inv_r, sx, sy, m0 = key
     w = 13 if eye else 4
-    segs: list[float] = []
-    bl: list[float] = []
-    nsegs: list[int] = []
-    nbs: list[int] = []
-    for _, _, _, _, _, sg_, bl_ in jobs:
-        segs += sg_
-        bl += bl_
-        nsegs.append(len(sg_) // 6)
-        nbs.append(len(bl_) // w)
+    sgs = [j[5] for j in jobs]
+    bls = [j[6] for j in jobs]
+    nsegs = [len(x) // 6 for x in sgs]
+    nbs = [len(x) // w for x in bls]
+    segs = _floats(sgs)
+    bl = _floats(bls)
     nj = len(jobs)
     cols = np.array([j[1:5] for j in jobs], np.intp).T  # row start, stop, i0, i1
     r0s, r1s, i0s, i1s = cols[0], cols[1], cols[2], cols[3]
@@ -869,15 +893,13 @@ def _free_group(out: _Out, run: _Run, key: Any, jobs: list[Any]) -> None:
     # b (and the eye's frame, which turns with b) before the segment, repeated over its
     # rows (its moving readings). The counts are exact in float64, so (counts - anchor)
     # is the integer feed multiplies by s.
-    sg = np.fromiter(segs, np.float64, len(segs)).reshape(nseg, 6)
+    sg = segs.reshape(nseg, 6)
     jid = np.repeat(np.arange(nj), nsegs)
     base = np.zeros(nj, np.intp)
     np.cumsum(nbs[:-1], out=base[1:])
     tab = np.empty((nseg, 4 + w))
     tab[:, :4] = sg[:, :4]
-    tab[:, 4:] = np.fromiter(bl, np.float64, len(bl)).reshape(-1, w)[
-        base[jid] + sg[:, 5].astype(np.intp)
-    ]
+    tab[:, 4:] = bl.reshape(-1, w)[base[jid] + sg[:, 5].astype(np.intp)]
     starts = i0s[jid] + sg[:, 4].astype(np.intp)
     ends = np.empty_like(starts)
     ends[:-1] = starts[1:]

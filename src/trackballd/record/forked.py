@@ -10,7 +10,9 @@ parent every segment in order:
   the parent releases a slot when it asks for the next segment (the segment's arrays
   are views of the slot, valid until then) by counting it in the shared header and
   waking the child through a pipe (non-blocking on the parent's side: a full pipe
-  already holds a wake-up). Columns too big for a slot go through the message pipe.
+  already holds a wake-up). A run made only of blocks is decoded straight into its slot
+  (`Replayer._segments(alloc=...)`: no copy of its columns afterwards); columns too big
+  for a slot go through the message pipe.
 - everything else (records, errors, the lines skipped so far and the other read stats,
   how far the parse has got) as JSON through a pipe, in order (records as the log's
   own lines: see `_FRAME`).
@@ -53,6 +55,7 @@ import mmap
 import os
 import signal
 import struct
+from array import array
 from collections import deque
 from collections.abc import Callable, Iterator
 from typing import IO, Any
@@ -145,40 +148,49 @@ def _job_size(nb: int, npos: int, nrows: int) -> int:
 def _pack_jobs(jobs: list[Any], r0: int, p0: int) -> bytes:
     """A chunk's `out.free` jobs as numbers: for each, 8 int64 (its rows from r0, its
     positions from p0, how many segment and rotation numbers, the key's flags, the
-    frame's length), then all the float64 (each job's key's numbers, its segments, its
-    rotations). The segments' counts and indices are integers below 2^53: float64 holds
-    them exactly, and `_free_group` reads them as float64 anyway."""
+    frame's length); then the float64: every job's key's numbers, then all the jobs'
+    segments, then all their rotations (so `_unpack_jobs` hands them over as views, no
+    float a number). The segments' counts and indices are integers below 2^53: float64
+    holds them exactly, and `_free_group` reads them as float64 anyway. In the machine's
+    byte order (the child is a fork of this process), through `array.fromlist` (~19 ns a
+    number; `struct.pack(*floats)` ~24, `array.extend` ~45)."""
     ints: list[int] = []
-    floats: list[float] = []
-    for (hyper, trackball, eye, r2, inv_r, sx, sy, m0), a, b, i0, i1, segs, bl in jobs:
-        ints += (a - r0, b - r0, i0 - p0, i1 - p0, len(segs), len(bl),
+    keys: list[float] = []
+    segs = array("d")
+    bls = array("d")
+    for (hyper, trackball, eye, r2, inv_r, sx, sy, m0), a, b, i0, i1, sg, bl in jobs:
+        ints += (a - r0, b - r0, i0 - p0, i1 - p0, len(sg), len(bl),
                  int(hyper) | int(trackball) << 1 | int(eye) << 2, len(m0))  # fmt: skip
-        floats += (r2, inv_r, sx, sy, *m0)
-        floats += segs
-        floats += bl
-    return b"".join((
-        _JOBS_HEAD.pack(len(jobs), len(floats)),
-        struct.pack(f"<{len(ints)}q", *ints),
-        struct.pack(f"<{len(floats)}d", *floats),
-    ))  # fmt: skip
+        keys += (r2, inv_r, sx, sy, *m0)
+        segs.fromlist(sg)
+        bls.fromlist(bl)
+    head = _JOBS_HEAD.pack(len(jobs), len(keys) + len(segs) + len(bls))
+    return b"".join((head, array("q", ints), array("d", keys), segs, bls))
 
 
 def _unpack_jobs(ring: mmap.mmap, at: int) -> list[Any]:
-    """`_pack_jobs`' jobs again, as `out.free` holds them (the key's numbers as floats)."""
+    """`_pack_jobs`' jobs again, as `out.free` holds them (the key's numbers as floats),
+    their segments and rotations as float64 views of the ring."""
     nj, nf = _JOBS_HEAD.unpack_from(ring, at)
     at += _JOBS_HEAD.size
     ints = np.frombuffer(ring, np.int64, 8 * nj, at).tolist()
-    fl = np.frombuffer(ring, np.float64, nf, at + 64 * nj).tolist()
+    at += 64 * nj
+    nk = sum(4 + ints[8 * j + 7] for j in range(nj))
+    ns = sum(ints[8 * j + 4] for j in range(nj))
+    keys = np.frombuffer(ring, np.float64, nk, at).tolist()
+    segs = np.frombuffer(ring, np.float64, ns, at + 8 * nk)
+    bls = np.frombuffer(ring, np.float64, nf - nk - ns, at + 8 * (nk + ns))
     jobs = []
-    k = 0
+    k = s0 = b0 = 0
     for j in range(nj):
-        a, b, i0, i1, ns, nb, flags, nm = ints[8 * j : 8 * j + 8]
-        r2, inv_r, sx, sy = fl[k : k + 4]
-        m0 = tuple(fl[k + 4 : k + 4 + nm])
+        a, b, i0, i1, n_s, n_b, flags, nm = ints[8 * j : 8 * j + 8]
+        r2, inv_r, sx, sy = keys[k : k + 4]
+        m0 = tuple(keys[k + 4 : k + 4 + nm])
         k += 4 + nm
         key = (bool(flags & 1), bool(flags & 2), bool(flags & 4), r2, inv_r, sx, sy, m0)
-        jobs.append((key, a, b, i0, i1, fl[k : k + ns], fl[k + ns : k + ns + nb]))
-        k += ns + nb
+        jobs.append((key, a, b, i0, i1, segs[s0 : s0 + n_s], bls[b0 : b0 + n_b]))
+        s0 += n_s
+        b0 += n_b
     return jobs
 
 
@@ -190,8 +202,12 @@ def _run_job(ring: mmap.mmap, off: int) -> None:
     free_rotations(q, cx, cy, moving, _unpack_jobs(ring, at))
 
 
+class _ParentGone(Exception):
+    """The parent closed its end while the child waited for a slot."""
+
+
 def _child(
-    segments: Iterator[tuple[str, Any, Any]],
+    segments: Callable[..., Iterator[tuple[str, Any, Any]]],
     stats: ReadStats,
     fraction: Callable[[], float],
     out: IO[bytes],
@@ -257,8 +273,24 @@ def _child(
         posted += data.count(_POST)
         return bool(data)
 
+    handed: list[Any] = [None]  # the slot `alloc` handed out, until its rows are sent
+
+    def alloc(n: int) -> Any:
+        """The next slot as (7, n) int64, for the parse to decode a run's columns into (no
+        copy of them afterwards), or None if they do not fit in one; waits for a free
+        slot (serving jobs meanwhile). Everything parsed before the run is sent first."""
+        if 56 * n > SLOT_BYTES:
+            return None
+        flush_items()
+        while slot - int(released[0]) >= SLOTS:
+            if not wait():
+                raise _ParentGone
+        off = _HEADER + (slot % SLOTS) * SLOT_BYTES
+        handed[0] = np.frombuffer(ring, np.int64, 7 * n, off).reshape(7, n)
+        return handed[0]
+
     try:
-        for kind, a, b in segments:
+        for kind, a, b in segments(alloc=alloc):
             if kind is not _ROWS:
                 tp = type(b)
                 if tp is PoseBlock:
@@ -277,6 +309,12 @@ def _child(
                     flush_items()
                 continue
             flush_items()
+            if b is handed[0]:  # decoded into the slot already
+                handed[0] = None
+                send({"k": "rows", "d": a, "slot": slot % SLOTS, "n": b.shape[1]})
+                slot += 1
+                out.flush()
+                continue
             cols: np.ndarray[Any, Any] = np.ascontiguousarray(b, np.int64)
             n = cols.shape[1]
             if cols.nbytes > SLOT_BYTES:
@@ -294,6 +332,8 @@ def _child(
             out.flush()
         flush_items()
         send({"k": "end", "r": stats.records})
+    except _ParentGone:
+        return
     except BaseException as e:  # handed to the parent, raised there in order
         with contextlib.suppress(BaseException):  # the parent is gone: nothing to tell
             flush_items()
@@ -316,7 +356,7 @@ class ForkedSegments:
 
     def __init__(
         self,
-        segments: Callable[[], Iterator[tuple[str, Any, Any]]],
+        segments: Callable[..., Iterator[tuple[str, Any, Any]]],
         stats: ReadStats,
         fraction: Callable[[], float],
         *,
@@ -359,7 +399,7 @@ class ForkedSegments:
                 os.close(r)
                 os.close(ww)
                 with os.fdopen(w, "wb", buffering=1 << 16) as out:
-                    _child(segments(), stats, fraction, out, wr, self._ring, keep, self._jobring)
+                    _child(segments, stats, fraction, out, wr, self._ring, keep, self._jobring)
             except BaseException:
                 code = 1
             finally:

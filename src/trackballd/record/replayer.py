@@ -40,7 +40,6 @@ import json
 import logging
 import math
 import os
-import queue
 import threading
 import time
 from bisect import bisect_left
@@ -68,7 +67,6 @@ from ..devices.readings import RelativeMotion
 from ..errors import LogFormatError, RecordingError, TrackballdError
 from .forked import ForkedSegments, PoseCount
 from .npzfile import write_npz
-from .recorder import apply_control
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -89,6 +87,8 @@ def _overlapped(gen: Iterator[T]) -> Generator[T, None, None]:
 
     An exception in `gen` is raised here, at its place in the order; closing this
     generator (the consumer stopped early) stops the thread at its next value."""
+    import queue  # (here: only this mode needs it)
+
     q: queue.Queue[Any] = queue.Queue(_AHEAD)
     stop = threading.Event()
 
@@ -504,6 +504,8 @@ class Replayer:
 
     # -- pieces shared by both modes ------------------------------------------------
     def _control(self, rec: ControlRecord, sink: PoseSink, line: int) -> None:
+        from .recorder import apply_control  # (here: a log of readings only needs none of it)
+
         try:
             new, poses = apply_control(self.pipeline, rec, self.recording.path)
         except (ValueError, KeyError, TypeError) as e:
@@ -577,14 +579,18 @@ class Replayer:
 
     # -- offline --------------------------------------------------------------------
     def _segments(
-        self, should_stop: Callable[[], bool] = lambda: False
+        self,
+        should_stop: Callable[[], bool] = lambda: False,
+        alloc: Callable[[int], NDArray[np.int64] | None] | None = None,
     ) -> Iterator[tuple[str, Any, Any]]:
         """The recording, parsed, in order: (_ROWS, device, columns) for a run of relative
         readings (cut after the block that brings it to `max_run` readings or more; (7, N)
         int64, `REL_COLUMNS`), (_ITEM, line, record) for anything else. Pure parsing: it
         touches neither the pipeline nor the stats, so it may run in another thread than
         the one that feeds. `should_stop` is asked after every `RelRun` (at most a read
-        chunk of blocks) and every 256 other records."""
+        chunk of blocks) and every 256 other records. `alloc(n)`, if given, is where a
+        run of n readings made only of blocks is decoded to ((7, n) int64, or None: a new
+        array): the forked parser's shared slot (no copy into it afterwards)."""
         parts: list[NDArray[np.int64]] = []
         loose: list[tuple[int, int, int, int, int, int, int]] = []
         raws: list[bytes] = []
@@ -604,6 +610,14 @@ class Replayer:
 
         def rows() -> NDArray[np.int64] | None:
             nonlocal run_n
+            if alloc is not None and raws and not parts and not loose:
+                into = alloc(sum(lens))
+                if into is not None:
+                    decode_rel_columns(raws, lens, out=into)
+                    raws.clear()
+                    lens.clear()
+                    run_n = 0
+                    return into
             settle()
             run_n = 0
             if not parts:
