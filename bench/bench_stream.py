@@ -172,9 +172,8 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
         server.flush()  # as the daemon's drain does: written now, not a loop turn later
 
     def publish_now(batch: list[tuple[int, int]]) -> None:
-        t = time.monotonic_ns()
-        for seq, _ in batch:
-            published[seq] = t
+        # No publish stamps here: this row is tick -> receive, as the bare relay's is, and
+        # a dict store per pose would count the bench's bookkeeping as the server's.
         _publish_now(server, batch, ident)
 
     n = _produce(

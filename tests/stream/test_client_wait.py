@@ -59,3 +59,24 @@ def test_after_a_short_timeout_a_longer_wait_still_gets_the_pose(make_server) ->
     assert p is not None and p.seq == 7
     assert c.latest()[1].seq == 7  # latest() reads without waiting (MSG_DONTWAIT)
     c.close()
+
+
+def test_a_read_of_one_pose_and_a_read_of_many_count_and_remember_alike(make_server) -> None:
+    """recv hands a read holding one POSE frame straight out (not queued); a read of
+    several goes through the queue. Either way each pose is counted in `received`, the
+    newest per target is in `latest()`, and they come out in publish order."""
+    h = make_server()
+    c = PoseClient(h.path, reconnect=False)
+    c.connect(5)
+    h.wait_clients(1)
+    got = []
+    for i in range(1, 4):  # one at a time: each read holds one frame
+        h.server.publish_pose_now(pose(i, target=i % 2), 0)
+        got.append(c.recv(5))
+    # several in one write (publish_now of a batch, a target each): one read, four poses
+    h.server.publish_now([(pose(i, target=i), 0) for i in range(4, 8)])
+    got += [c.recv(5) for _ in range(4)]
+    assert [p.seq for p in got if p is not None] == list(range(1, 8))
+    assert c.received == 7
+    assert {t: p.seq for t, p in c.latest().items()} == {0: 2, 1: 3, 4: 4, 5: 5, 6: 6, 7: 7}
+    c.close()

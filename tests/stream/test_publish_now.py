@@ -158,3 +158,28 @@ def test_publish_pose_now_refuses_a_pose_the_wire_cannot_carry(make_server) -> N
     p = c.recv(5)
     assert p is not None and p.seq == 2  # the stream goes on, nothing torn
     c.close()
+
+
+def test_publish_pose_now_names_each_device_and_keeps_the_newest_per_target(make_server) -> None:
+    """The one-pose path remembers the last device's wire index and the newest target of
+    the poses a new client gets: poses of two devices interleaved (one name also as a
+    second, equal string) keep their own names, and a client that connects afterwards
+    gets each target's newest pose in publish order."""
+    h = make_server()
+    c = RawClient(h.path)
+    c.hello()
+    h.wait_clients(1)
+    b_again = "".join(["dev", "b"])  # equal to "devb", another object
+    plan = [("deva", 1), ("devb", 2), (b_again, 2), ("deva", 1), ("devb", 3), ("deva", 1)]
+    for i, (dev, target) in enumerate(plan, start=1):
+        h.server.publish_pose_now(pose(i, target=target, device=dev), 0)
+    got: list[Pose] = []
+    while len(got) < len(plan):
+        got += [e for e in c.read_some() if isinstance(e, Pose)]
+    assert [(p.device_id, p.target) for p in got] == plan
+    assert h.server.devices == {"deva": 0, "devb": 1}
+    c.close()
+    with PoseClient(h.path, reconnect=False) as late:
+        first = [late.recv(5) for _ in range(3)]
+    # newest per target, ordered by when each was last published: 2 (seq 3), 3, 1
+    assert [(p.seq, p.target) for p in first if p is not None] == [(3, 2), (5, 3), (6, 1)]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import math
 import struct
+from dataclasses import FrozenInstanceError
 
 import numpy as np
 import pytest
@@ -393,6 +394,49 @@ def test_client_decoder_frame_by_frame_equals_whole() -> None:
     c.receive_data(P.encode_welcome(1, 0, 0) + P.encode_device(0, "d"))
     with pytest.raises(ProtocolError, match="sync"):
         c.receive_data(bytes(bad))
+
+
+def test_lone_pose_takes_one_whole_good_pose_frame_and_leaves_the_rest() -> None:
+    """`lone_pose`, PoseClient's quick path for a read holding one POSE frame: the same
+    Pose the full decoder gives, or None for anything else, which `receive_data` then
+    decodes (or names the fault of) as if the quick path were not there."""
+    good = P.encode_pose(7, 99, 0, 2, (1.0, -2.0, 3.5), (0.5, 0.5, -0.5, 0.5))
+    hello = P.encode_welcome(1, 0, 0) + P.encode_device(0, "d")
+    c = P.ClientConnection()
+    assert c.lone_pose(good, len(good)) is None  # before WELCOME it is not a pose yet
+    c.receive_data(hello)
+    p = c.lone_pose(bytearray(good) + bytes(100), len(good))  # a read buffer, n bytes used
+    assert p == Pose(7, 99, "d", 2, RigTForm((1.0, -2.0, 3.5), Quat(0.5, 0.5, -0.5, 0.5)))
+    assert type(p) is Pose and type(p.rbt) is RigTForm and type(p.rbt.r) is Quat
+    full = P.ClientConnection()  # two frames in one read: the decoder's loop, not lone_pose
+    assert full.receive_data(hello + good + good)[2:] == [p, p]
+    with pytest.raises(FrozenInstanceError):
+        p.seq = 8  # type: ignore[misc]
+    bad_sync = bytearray(good)
+    bad_sync[0] ^= 0xFF
+    bad_len = bytearray(good)
+    bad_len[2] = 75
+    unknown = P.encode_pose(7, 99, 5, 2, (0, 0, 0), (1, 0, 0, 0))
+    for data, n, fault in [
+        (good + good, 2 * len(good), None),  # two frames: the full decoder's
+        (good, len(good) - 1, None),  # torn
+        (P.encode_heartbeat(1, 2, 3) + bytes(52), len(good), None),  # another type
+        (bytes(bad_sync), len(good), "sync"),
+        (bytes(bad_len), len(good), "POSE payload"),
+        (unknown, len(good), "never announced"),
+    ]:
+        assert c.lone_pose(data, n) is None
+        if fault is not None:
+            with pytest.raises(ProtocolError, match=fault):
+                P.ClientConnection().receive_data(hello + data[:n])
+    # a frame's head held back from an earlier read: this read's 80 bytes are its tail
+    # and the next frame's head, not a pose of their own
+    c = P.ClientConnection()
+    c.receive_data(hello)
+    assert c.receive_data(good[:30]) == []
+    tail_and_head = good[30:] + good[:30]
+    assert c.lone_pose(tail_and_head, len(tail_and_head)) is None
+    assert c.receive_data(tail_and_head) == [p]
 
 
 def test_client_skips_unknown_server_types() -> None:

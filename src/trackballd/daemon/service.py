@@ -452,22 +452,24 @@ class Daemon:
             with contextlib.suppress(RuntimeError):  # the loop closed during shutdown
                 self._loop.call_soon_threadsafe(self._drain)
 
-    def _direct_ok(self) -> bool:
-        return (
-            self.server is not None
-            and self.web is None
-            and self.osc is None
-            and self.spnav is None
-            and self.opentrack is None
-        )
-
     def _push_direct(self, batch: list[Reading]) -> bool:
         """The drain, in the device thread: feed, record, write each target's newest pose
         to the clients (before feeding, when `Pipeline.newest` knows it). Not while the
         loop has batches queued (they go first, in order) or when the batch carries a
         status (the loop announces those)."""
         with self._lock:
-            if self._queue or self._wake_pending or not self._direct_ok():
+            # The pose stream the only output (the others are loop-only). Inline, not a
+            # helper: this runs once a batch, where a Python call costs ~1 us with the
+            # caches cold (bench/results/daemon.md).
+            if (
+                self._queue
+                or self._wake_pending
+                or self.server is None
+                or self.web is not None
+                or self.osc is not None
+                or self.spnav is not None
+                or self.opentrack is not None
+            ):
                 return False
             server = self.server
             # The newest pose first, when the pipeline knows it without feeding (a drag's
@@ -492,7 +494,7 @@ class Daemon:
                         return False
             else:  # (all of it motion: no status to leave to the loop)
                 try:
-                    server.publish_pose_now(ahead[0], ahead[1] - 1)  # type: ignore[union-attr]
+                    server.publish_pose_now(ahead[0], ahead[1] - 1)
                 except Exception:
                     log.exception("publishing poses failed")
                 # The write woke the client, likely onto this CPU (a socket write is a

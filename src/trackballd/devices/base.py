@@ -58,11 +58,11 @@ class Clock(Protocol):
 class SystemClock:
     """The real clock; tests pass their own."""
 
-    def monotonic_ns(self) -> int:
-        return time.monotonic_ns()
-
-    def sleep(self, seconds: float) -> None:
-        time.sleep(seconds)
+    # The builtins themselves, not methods that call them: the coalescing reads the clock
+    # on every batch's way to the client, where a Python call costs ~1 us with the caches
+    # cold (bench/results/daemon.md).
+    monotonic_ns = staticmethod(time.monotonic_ns)
+    sleep = staticmethod(time.sleep)
 
 
 class Backoff:

@@ -41,6 +41,7 @@ _MIN_SILENCE_S = 0.3
 # half) and the caller waits again.
 _TIMEVAL = struct.Struct("@ll")
 _DONTWAIT: int = getattr(socket, "MSG_DONTWAIT", 0)
+_monotonic = time.monotonic
 
 
 def _quantize_wait(wait_s: float) -> float:
@@ -323,12 +324,17 @@ class PoseClient:
         except OSError as e:
             self._lost(e.strerror or str(e))
             return True
+        self._took(n)
+        return True
+
+    def _took(self, n: int) -> None:
+        """A read of `n` bytes into the buffer: its events handled, its poses queued."""
         if not n:
             bye = self._goodbye
             self._lost(
                 f"server said goodbye: {bye.text}" if bye else "server closed the connection"
             )
-            return True
+            return
         self._last_rx = time.monotonic()
         try:
             # The decoder copies what it keeps, so the buffer is free for the next read.
@@ -347,7 +353,6 @@ class PoseClient:
                 queue.append(ev)
             else:
                 self._event(ev)
-        return True
 
     def _arm(self, sock: socket.socket, timeout: float) -> None:
         """SO_RCVTIMEO for a wait of `timeout` s (`_quantize_wait`)."""
@@ -455,53 +460,74 @@ class PoseClient:
         """
         queue = self._queue
         if queue and not self._errors and not self._closed:
-            return queue.popleft()  # what _recv would return first, without its checks
+            return queue.popleft()  # what the loop below would return first, without its checks
+        # One frame, not recv + a helper: each Python call costs ~1 us on the way out with
+        # the caches cold, as they are after the wait (bench/results/stream.md).
         self._busy = True
         try:
-            return self._recv(timeout)
+            deadline = None if timeout is None else time.monotonic() + timeout
+            while True:
+                self._raise_errors()
+                if self._queue:
+                    return self._queue.popleft()
+                if self._closed:
+                    return None
+                if self._fatal is not None:
+                    raise self._fatal
+                now = time.monotonic()
+                if deadline is not None and now >= deadline:
+                    return None
+                sock = self._sock
+                if sock is None:
+                    if not self._ever_started:
+                        self.connect(5.0 if deadline is None else max(0.0, deadline - now))
+                        continue
+                    if not self.reconnect:
+                        if self._goodbye is not None or self._lost_reason == "closed":
+                            return None
+                        raise ProtocolError(
+                            f"lost trackballd at {self.address}: {self._lost_reason}"
+                        )
+                    wait = self._next_attempt - now
+                    if deadline is not None:
+                        wait = min(wait, deadline - now)
+                    if wait > 0:
+                        self._closed_ev.wait(wait)
+                        continue
+                    self._start()
+                    continue
+                wait_for = 3600.0 if deadline is None else deadline - now
+                if self._hb_timeout is not None and self._welcome is not None:
+                    hb_left = self._last_rx + self._hb_timeout - now
+                    if hb_left <= 0:
+                        self._check_heartbeat()
+                        continue
+                    wait_for = min(wait_for, hb_left)
+                # _pump, with the usual wakeup's pose handed straight out: one read, one whole
+                # POSE frame (`lone_pose`), not queued. The time from the read's return to the
+                # pose in the caller's hand is the client's share of every pose's latency.
+                if wait_for < self._rcvtimeo or self._rcvtimeo * 2.0 <= wait_for:
+                    self._arm(sock, wait_for)
+                try:
+                    n = sock.recv_into(self._rbuf)
+                except (BlockingIOError, InterruptedError, TimeoutError):
+                    continue  # the timeout (EAGAIN), or a signal: look again
+                except OSError as e:
+                    self._lost(e.strerror or str(e))
+                    continue
+                self._last_rx = _monotonic()
+                pose = self._conn.lone_pose(self._rbuf, n)
+                if pose is not None:
+                    self.received += 1
+                    self._latest[pose.target] = pose
+                    return pose
+                self._took(n)
+                if self._queue and not self._errors:
+                    return self._queue.popleft()
         finally:
             self._busy = False
             if self._closed and self._sock is not None:
                 self._lost("closed")
-
-    def _recv(self, timeout: float | None) -> Pose | None:
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            self._raise_errors()
-            if self._queue:
-                return self._queue.popleft()
-            if self._closed:
-                return None
-            if self._fatal is not None:
-                raise self._fatal
-            now = time.monotonic()
-            if deadline is not None and now >= deadline:
-                return None
-            if self._sock is None:
-                if not self._ever_started:
-                    self.connect(5.0 if deadline is None else max(0.0, deadline - now))
-                    continue
-                if not self.reconnect:
-                    if self._goodbye is not None or self._lost_reason == "closed":
-                        return None
-                    raise ProtocolError(f"lost trackballd at {self.address}: {self._lost_reason}")
-                wait = self._next_attempt - now
-                if deadline is not None:
-                    wait = min(wait, deadline - now)
-                if wait > 0:
-                    self._closed_ev.wait(wait)
-                    continue
-                self._start()
-                continue
-            wait_for = 3600.0 if deadline is None else deadline - now
-            if self._hb_timeout is not None and self._welcome is not None:
-                hb_left = self._last_rx + self._hb_timeout - now
-                if hb_left <= 0:
-                    self._check_heartbeat()
-                    continue
-                wait_for = min(wait_for, hb_left)
-            if self._pump(wait_for) and self._queue and not self._errors:
-                return self._queue.popleft()  # the usual wakeup: a pose, straight out
 
     def __iter__(self) -> Iterator[Pose]:
         return self

@@ -21,7 +21,7 @@ from enum import IntEnum
 from typing import Final
 
 from ..controller import MODES, Mode, Pose, Viewport
-from ..controller.pose import new_pose
+from ..controller.pose import _onew, _set_dev, _set_rbt, _set_seq, _set_t, _set_target, new_pose
 from ..errors import ProtocolError
 from ..geometry import Quat, RigTForm
 
@@ -799,19 +799,39 @@ class ClientConnection:
         self.opened = False
         self.skipped = 0
 
+    def lone_pose(self, data: bytes | bytearray | memoryview, n: int) -> Pose | None:
+        """The pose when `data[:n]` is one whole, well-formed POSE frame and nothing is held
+        back from earlier reads (the stream's usual read); else None, and `data[:n]` is for
+        `receive_data`, which says what is wrong with it. Takes nothing from `data`.
+
+        The Pose is built without its dataclass __init__ (struct gives floats and ints
+        already): the per-pose budget is a few us, the __init__ alone ~1 us."""
+        if n != POSE_FRAME_SIZE or self._buf or data[1] != _POSE_TYPE or not self.opened:
+            return None
+        sync, _, length, seq, t_ns, dev, target, tx, ty, tz, w, x, y, z = _unpack_pose_frame(
+            data, 0
+        )
+        name = self.devices.get(dev)
+        if sync != SYNC or length != _POSE_LEN or name is None:
+            return None
+        # new_pose's body, inlined: a Python call costs ~1 us here with the caches cold.
+        p = _onew(Pose)
+        _set_seq(p, seq)
+        _set_t(p, t_ns)
+        _set_dev(p, name)
+        _set_target(p, target)
+        _set_rbt(p, _new(RigTForm, ((tx, ty, tz), _new(Quat, (w, x, y, z)))))
+        return p
+
     def receive_data(self, data: bytes | bytearray | memoryview) -> list[ClientEvent]:
         """Events for `data` (and what earlier calls held back); copies what it keeps."""
         buf = self._buf
-        if not buf and len(data) == POSE_FRAME_SIZE and data[1] == _POSE_TYPE and self.opened:
+        if not buf and len(data) == POSE_FRAME_SIZE:
             # The stream's usual read: one whole POSE frame (anything odd about it is left
             # to the loop below, which says what).
-            sync, _, length, seq, t_ns, dev, target, tx, ty, tz, w, x, y, z = _unpack_pose_frame(
-                data, 0
-            )
-            name = self.devices.get(dev)
-            if sync == SYNC and length == _POSE_LEN and name is not None:
-                rbt = _new(RigTForm, ((tx, ty, tz), _new(Quat, (w, x, y, z))))
-                return [new_pose(seq, t_ns, name, target, rbt)]
+            pose = self.lone_pose(data, POSE_FRAME_SIZE)
+            if pose is not None:
+                return [pose]
         # Parse `data` in place when nothing is held back (the usual case: whole frames
         # per read); only a torn frame's head is copied, to wait for its tail.
         if buf:

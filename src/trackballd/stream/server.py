@@ -458,7 +458,11 @@ class PoseServer:
         self._device_frames: list[bytes] = []
         self._status_frames: dict[int, bytes] = {}
         self._last_pose: dict[int, bytes] = {}
+        self._last_target = -1  # the newest key of _last_pose (-1: none yet)
         self._last_seq = 0
+        # The device the last pose came from and its wire index (publish_pose_now's cache).
+        self._dev_id: str | None = None
+        self._dev_idx = 0
         self.published = 0
         self.dropped_clients = 0
         # Guards the published state and every client's slots and writes, so that a
@@ -591,11 +595,11 @@ class PoseServer:
         client at once, from this thread, without waiting for the loop (`_Client.write_now`;
         a client that cannot take them now gets them from the loop, latest wins as ever).
         For a publisher that computes poses where its readings arrive (the daemon)."""
+        if len(poses) == 1:
+            self.publish_pose_now(*poses[0])
+            return
         with self._lock:
             if self._closed:
-                return
-            if len(poses) == 1:
-                self._publish_one_now(*poses[0])
                 return
             for pose, superseded in poses:
                 self._publish(pose, superseded)
@@ -604,64 +608,73 @@ class PoseServer:
 
     def publish_pose_now(self, pose: Pose, superseded: int = 0) -> None:
         """`publish_now([(pose, superseded)])` without building the list (the daemon's
-        per-batch call)."""
-        with self._lock:
-            if not self._closed:
-                self._publish_one_now(pose, superseded)
+        per-batch call): `_publish` then each client's `write_now`, inlined for the usual
+        client (nothing else pending, writable, no filter or rate limit), which gets the
+        frame in one os.write of its own; any other goes through `offer` and `write_now`.
+        Same frames, same order, same counts.
 
-    def _publish_one_now(self, pose: Pose, superseded: int) -> None:
-        """One pose published and written, lock held: `_publish` then each client's
-        `write_now`, inlined for the usual client (nothing else pending, writable, no
-        filter or rate limit), which gets the frame in one os.write of its own; any other
-        goes through `offer` and `write_now`. Same frames, same order, same counts."""
-        idx = self._device_index.get(pose.device_id)
-        if idx is None:
-            idx = self._add_device(pose.device_id)
-        (tx, ty, tz), (w, x, y, z) = pose.rbt
-        target = pose.target
-        seq = pose.seq
-        try:
-            frame = _pack_pose(_SYNC, _POSE_TYPE, _POSE_LEN, seq, pose.t_ns, idx, target,
-                               tx, ty, tz, w, x, y, z)  # fmt: skip
-        except struct.error:
-            frame = P.encode_pose_of(pose, idx)  # raises the ValueError that says why
-        last = self._last_pose
-        last.pop(target, None)
-        last[target] = frame
-        self._last_seq = seq
-        self.published += 1
-        write = _write
-        for c in self._open:
-            if (
-                c.pending
-                or c.reliable
-                or c.heartbeat is not None
-                or c.filtered
-                or c.paused
-                or c.closing
-                or c.spill
-                or c.min_interval
-                or c.fd < 0
-            ):
-                c.offer(target, frame, superseded)
-                c.write_now()
-                continue
-            t = c.transport
-            if t is None or t.get_write_buffer_size() or t.is_closing():
-                c.offer(target, frame, superseded)
-                c.write_now()
-                continue
-            c.superseded += superseded
-            c.frames_sent += 1
+        Every line here runs once a pose with the caches cold (the thread slept since the
+        last one): ~1 us a Python call or a dict probe at 1 kHz on this VM, so it makes
+        as few of either as it can (bench/results/stream.md)."""
+        with self._lock:
+            if self._closed:
+                return
+            dev = pose.device_id
+            if dev is self._dev_id:  # the usual: one device publishes
+                idx = self._dev_idx
+            else:
+                known = self._device_index.get(dev)
+                idx = self._add_device(dev) if known is None else known
+                self._dev_id = dev
+                self._dev_idx = idx
+            (tx, ty, tz), (w, x, y, z) = pose.rbt
+            target = pose.target
+            seq = pose.seq
             try:
-                n = write(c.fd, frame)
-            except (BlockingIOError, InterruptedError):
-                n = 0
-            except OSError:
-                n = 0  # a dead peer: the loop's write of the tail finds out and drops it
-            if n < _POSE_FRAME_SIZE:
-                c.spill = frame[n:]
-                self._dirty()
+                frame = _pack_pose(_SYNC, _POSE_TYPE, _POSE_LEN, seq, pose.t_ns, idx, target,
+                                   tx, ty, tz, w, x, y, z)  # fmt: skip
+            except struct.error:
+                frame = P.encode_pose_of(pose, idx)  # raises the ValueError that says why
+            last = self._last_pose
+            if target != self._last_target:  # else it is the newest key already
+                last.pop(target, None)
+                self._last_target = target
+            last[target] = frame
+            self._last_seq = seq
+            self.published += 1
+            for c in self._open:
+                # Not the transport's get_write_buffer_size() or is_closing() (two Python
+                # calls): `paused` says its buffer holds bytes (the high-water mark is 0, so
+                # a write it cannot finish pauses us at once, under this lock), `closing`
+                # that we closed it. What asyncio closes itself on a socket error we learn in
+                # connection_lost, before it closes the fd: a write meanwhile fails, or
+                # reaches a peer that is going away.
+                if (
+                    c.pending
+                    or c.reliable
+                    or c.heartbeat is not None
+                    or c.filtered
+                    or c.paused
+                    or c.closing
+                    or c.spill
+                    or c.min_interval
+                    or c.fd < 0
+                ):
+                    c.offer(target, frame, superseded)
+                    c.write_now()
+                    continue
+                if superseded:
+                    c.superseded += superseded
+                c.frames_sent += 1
+                try:
+                    n = _write(c.fd, frame)
+                except (BlockingIOError, InterruptedError):
+                    n = 0
+                except OSError:
+                    n = 0  # a dead peer: the loop's write of the tail finds out and drops it
+                if n < _POSE_FRAME_SIZE:
+                    c.spill = frame[n:]
+                    self._dirty()
 
     def _publish(self, pose: Pose, superseded: int) -> None:
         idx = self._device_index.get(pose.device_id)
@@ -673,6 +686,7 @@ class PoseServer:
         last = self._last_pose
         last.pop(target, None)
         last[target] = frame
+        self._last_target = target
         self._last_seq = pose.seq
         self.published += 1
         for c in self._open:
