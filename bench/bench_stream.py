@@ -31,6 +31,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -139,17 +140,23 @@ def _run_bare(rate: int, d: str) -> np.ndarray:
     return np.load(out)
 
 
-def _publish_now(server: PoseServer, batch: list[tuple[int, int]], ident: RigTForm) -> None:
+def _direct_emit(server: PoseServer, ident: RigTForm) -> Callable[[list[tuple[int, int]]], None]:
     """As the daemon's device thread publishes: one pose (the usual wakeup) with
     `publish_pose_now`, several with `publish_now`; poses built as the pipeline builds
-    them (`new_pose`, not the dataclass __init__)."""
-    if len(batch) == 1:
-        seq, tick_ns = batch[0]
-        server.publish_pose_now(new_pose(seq, tick_ns, "bench", 1, ident))
-    else:
-        server.publish_now(
-            [(new_pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
-        )
+    them (`new_pose`, not the dataclass __init__). The producer calls this directly, as
+    the bare relay's calls its `sendall` loop: no wrapper of the bench's in between."""
+    publish_pose_now = server.publish_pose_now
+
+    def emit(batch: list[tuple[int, int]]) -> None:
+        if len(batch) == 1:
+            seq, tick_ns = batch[0]
+            publish_pose_now(new_pose(seq, tick_ns, "bench", 1, ident))
+        else:
+            server.publish_now(
+                [(new_pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
+            )
+
+    return emit
 
 
 def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, dict[int, int], int]:
@@ -171,14 +178,13 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
             server.publish(new_pose(seq, tick_ns, "bench", 1, ident))
         server.flush()  # as the daemon's drain does: written now, not a loop turn later
 
-    def publish_now(batch: list[tuple[int, int]]) -> None:
-        # No publish stamps here: this row is tick -> receive, as the bare relay's is, and
-        # a dict store per pose would count the bench's bookkeeping as the server's.
-        _publish_now(server, batch, ident)
-
+    # The direct row stamps nothing per pose (tick -> receive, as the bare relay's): a
+    # dict store a pose would count the bench's bookkeeping as the server's.
     n = _produce(
         rate,
-        publish_now if direct else (lambda b: loop.call_soon_threadsafe(publish_batch, b)),
+        _direct_emit(server, ident)
+        if direct
+        else (lambda b: loop.call_soon_threadsafe(publish_batch, b)),
         time.monotonic() + DURATION_S,
     )
     loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
@@ -295,11 +301,13 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
         asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
         ident = RigTForm()
 
+        emit = _direct_emit(server, ident)
+
         def publish_now(batch: list[tuple[int, int]]) -> None:
             a = now()
             for seq, tick_ns in batch:
                 stamps[seq] = [tick_ns, a]
-            _publish_now(server, batch, ident)
+            emit(batch)
 
         n = _produce(rate, publish_now, time.monotonic() + DURATION_S)
         loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))

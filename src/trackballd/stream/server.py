@@ -635,13 +635,6 @@ class PoseServer:
                                    tx, ty, tz, w, x, y, z)  # fmt: skip
             except struct.error:
                 frame = P.encode_pose_of(pose, idx)  # raises the ValueError that says why
-            last = self._last_pose
-            if target != self._last_target:  # else it is the newest key already
-                last.pop(target, None)
-                self._last_target = target
-            last[target] = frame
-            self._last_seq = seq
-            self.published += 1
             for c in self._open:
                 # Not the transport's get_write_buffer_size() or is_closing() (two Python
                 # calls): `paused` says its buffer holds bytes (the high-water mark is 0, so
@@ -663,18 +656,27 @@ class PoseServer:
                     c.offer(target, frame, superseded)
                     c.write_now()
                     continue
-                if superseded:
-                    c.superseded += superseded
-                c.frames_sent += 1
                 try:
                     n = _write(c.fd, frame)
                 except (BlockingIOError, InterruptedError):
                     n = 0
                 except OSError:
                     n = 0  # a dead peer: the loop's write of the tail finds out and drops it
+                if superseded:
+                    c.superseded += superseded
+                c.frames_sent += 1
                 if n < _POSE_FRAME_SIZE:
                     c.spill = frame[n:]
                     self._dirty()
+            # The bookkeeping after the writes, off the pose's way to its clients (the lock
+            # is held throughout: nobody sees the writes without it).
+            last = self._last_pose
+            if target != self._last_target:  # else it is the newest key already
+                last.pop(target, None)
+                self._last_target = target
+            last[target] = frame
+            self._last_seq = seq
+            self.published += 1
 
     def _publish(self, pose: Pose, superseded: int) -> None:
         idx = self._device_index.get(pose.device_id)
