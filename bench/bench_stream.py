@@ -49,6 +49,7 @@ STOP_TARGET = 0xFFFF
 RATES = (1000, 8000)
 ROOT = Path(__file__).resolve().parent.parent
 _FRAME = struct.Struct("<BBHQqHH7d")
+_yield = getattr(os, "sched_yield", lambda: None)
 
 
 # ----- client process -----------------------------------------------------------------
@@ -143,8 +144,11 @@ def _run_bare(rate: int, d: str) -> np.ndarray:
 def _direct_emit(server: PoseServer, ident: RigTForm) -> Callable[[list[tuple[int, int]]], None]:
     """As the daemon's device thread publishes: one pose (the usual wakeup) with
     `publish_pose_now`, several with `publish_now`; poses built as the pipeline builds
-    them (`new_pose`, not the dataclass __init__). The producer calls this directly, as
-    the bare relay's calls its `sendall` loop: no wrapper of the bench's in between."""
+    them (`new_pose`, not the dataclass __init__), then `os.sched_yield()`, as the daemon
+    does after its write (the write's sync wakeup puts the client on this CPU, to run when
+    the writer sleeps, as the bare relay's producer does right after its `sendall`). The
+    producer calls this directly, as the relay's calls its `sendall` loop: no wrapper of
+    the bench's in between."""
     publish_pose_now = server.publish_pose_now
 
     def emit(batch: list[tuple[int, int]]) -> None:
@@ -155,6 +159,7 @@ def _direct_emit(server: PoseServer, ident: RigTForm) -> Callable[[list[tuple[in
             server.publish_now(
                 [(new_pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
             )
+        _yield()
 
     return emit
 
