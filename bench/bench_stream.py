@@ -11,6 +11,9 @@ pending report). Each tick is stamped with `time.monotonic_ns()`.
   `call_soon_threadsafe`; the loop `publish`es them (latest wins per target)
   and `flush`es, as the daemon's loop path does; the client process iterates a
   `PoseClient`.
+* PoseServer direct: the producer thread itself builds each Pose and calls
+  `publish_pose_now` (one write to the client from this thread, no hand-off),
+  then yields the CPU, as the daemon's device thread does.
 
 The client runs in its own process (no GIL sharing with the server) and
 records, per pose, its receive time on the same monotonic clock. Reported:
@@ -462,8 +465,12 @@ def run() -> str:
     lines.append(
         "\nLatest pose wins: when several ticks reach the loop in one wakeup only the "
         "newest is sent, so PoseServer delivers fewer poses than the bare relay at 8 kHz; "
-        "each delivered pose's latency is counted. Client in a separate process; "
-        f"{DURATION_S:g} s per run after {WARMUP_S:g} s warm-up."
+        "each delivered pose's latency is counted. The direct path's producer builds each "
+        "Pose (`new_pose`, as the pipeline does), calls `publish_pose_now` and then "
+        "`os.sched_yield()`, as the daemon's device thread does (bench/results/daemon.md). "
+        "Client in a separate process; "
+        f"{DURATION_S:g} s per run after {WARMUP_S:g} s warm-up, "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end."
     )
     lines += [
         "\n### Breakdown\n",
