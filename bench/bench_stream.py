@@ -386,6 +386,37 @@ def _trim(rows: np.ndarray, n: int, rate: int) -> np.ndarray:
     return rows[(rows[:, 0] > skip) & (rows[:, 0] <= n)]
 
 
+REPEATS = 5
+
+
+def repeats(d: str) -> list[list[str]]:
+    """The direct path (the daemon's) again, `REPEATS` runs a rate, each right after its
+    own bare relay run: one run's ratio moves with the VM (idle vCPUs wake slowly), the
+    median over runs less."""
+    out = []
+    for rate in RATES:
+        got = []
+        for _ in range(REPEATS):
+            bare = _trim(_run_bare(rate, d), int(rate * DURATION_S * 2), rate)
+            b50, b99 = _pcts(bare[:, 2] - bare[:, 1])
+            rows, _, n = _run_server(rate, d, direct=True)
+            rows = _trim(rows, n, rate)
+            d50, d99 = _pcts(rows[:, 2] - rows[:, 1])
+            got.append((d50, d99, b50, b99, os.getloadavg()[0]))
+        out.append(
+            [
+                f"{rate} Hz",
+                ", ".join(
+                    f"{a:.1f} / {c:.1f} us: {a / c:.2f}x ({b / e:.2f}x) @ {ld:.1f}"
+                    for a, b, c, e, ld in got
+                ),
+                f"{np.median([g[0] / g[2] for g in got]):.2f}x",
+                f"{np.median([g[1] / g[3] for g in got]):.2f}x",
+            ]
+        )
+    return out
+
+
 def run() -> str:
     lines = []
     out_rows = []
@@ -454,6 +485,7 @@ def run() -> str:
                     "",
                 ],
             ]
+        again = repeats(d)
         breakdown = [
             row
             for rate in RATES
@@ -472,6 +504,14 @@ def run() -> str:
         f"{DURATION_S:g} s per run after {WARMUP_S:g} s warm-up, "
         f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end."
     )
+    lines += [
+        "\n### Runs again\n",
+        "`PoseServer.publish_now` in the producer thread -> `PoseClient` (the daemon's path), "
+        f"{REPEATS} more runs a rate, each right after its own bare relay run: p50 ours / "
+        "the relay's, the ratio (p99 ratio) and the load average at the run's end; then the "
+        "medians over the runs.\n",
+        table(["rate", "runs", "median p50 ratio", "median p99 ratio"], again),
+    ]
     lines += [
         "\n### Breakdown\n",
         "Where one pose's time goes, PoseServer path, a separate run with a "

@@ -21,7 +21,7 @@ from enum import IntEnum
 from typing import Final
 
 from ..controller import MODES, Mode, Pose, Viewport
-from ..controller.pose import _onew, _set_dev, _set_rbt, _set_seq, _set_t, _set_target, new_pose
+from ..controller.pose import new_pose
 from ..errors import ProtocolError
 from ..geometry import Quat, RigTForm
 
@@ -814,14 +814,9 @@ class ClientConnection:
         name = self.devices.get(dev)
         if sync != SYNC or length != _POSE_LEN or name is None:
             return None
-        # new_pose's body, inlined: a Python call costs ~1 us here with the caches cold.
-        p = _onew(Pose)
-        _set_seq(p, seq)
-        _set_t(p, t_ns)
-        _set_dev(p, name)
-        _set_target(p, target)
-        _set_rbt(p, _new(RigTForm, ((tx, ty, tz), _new(Quat, (w, x, y, z)))))
-        return p
+        return new_pose(
+            seq, t_ns, name, target, _new(RigTForm, ((tx, ty, tz), _new(Quat, (w, x, y, z))))
+        )
 
     def receive_data(self, data: bytes | bytearray | memoryview) -> list[ClientEvent]:
         """Events for `data` (and what earlier calls held back); copies what it keeps."""
