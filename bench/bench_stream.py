@@ -396,10 +396,12 @@ def repeats(d: str) -> list[list[str]]:
     out = []
     for rate in RATES:
         got = []
-        for _ in range(REPEATS):
-            bare = _trim(_run_bare(rate, d), int(rate * DURATION_S * 2), rate)
+        for i in range(REPEATS):
+            sub = os.path.join(d, f"again{rate}-{i}")  # fresh socket and output paths
+            os.mkdir(sub)
+            bare = _trim(_run_bare(rate, sub), int(rate * DURATION_S * 2), rate)
             b50, b99 = _pcts(bare[:, 2] - bare[:, 1])
-            rows, _, n = _run_server(rate, d, direct=True)
+            rows, _, n = _run_server(rate, sub, direct=True)
             rows = _trim(rows, n, rate)
             d50, d99 = _pcts(rows[:, 2] - rows[:, 1])
             got.append((d50, d99, b50, b99, os.getloadavg()[0]))
