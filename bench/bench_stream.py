@@ -11,6 +11,9 @@ pending report). Each tick is stamped with `time.monotonic_ns()`.
   `call_soon_threadsafe`; the loop `publish`es them (latest wins per target)
   and `flush`es, as the daemon's loop path does; the client process iterates a
   `PoseClient`.
+* PoseServer direct: the producer thread itself builds each Pose and calls
+  `publish_pose_now` (one write to the client from this thread, no hand-off),
+  then yields the CPU, as the daemon's device thread does.
 
 The client runs in its own process (no GIL sharing with the server) and
 records, per pose, its receive time on the same monotonic clock. Reported:
@@ -31,6 +34,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +52,7 @@ STOP_TARGET = 0xFFFF
 RATES = (1000, 8000)
 ROOT = Path(__file__).resolve().parent.parent
 _FRAME = struct.Struct("<BBHQqHH7d")
+_yield = getattr(os, "sched_yield", lambda: None)
 
 
 # ----- client process -----------------------------------------------------------------
@@ -139,17 +144,27 @@ def _run_bare(rate: int, d: str) -> np.ndarray:
     return np.load(out)
 
 
-def _publish_now(server: PoseServer, batch: list[tuple[int, int]], ident: RigTForm) -> None:
+def _direct_emit(server: PoseServer, ident: RigTForm) -> Callable[[list[tuple[int, int]]], None]:
     """As the daemon's device thread publishes: one pose (the usual wakeup) with
     `publish_pose_now`, several with `publish_now`; poses built as the pipeline builds
-    them (`new_pose`, not the dataclass __init__)."""
-    if len(batch) == 1:
-        seq, tick_ns = batch[0]
-        server.publish_pose_now(new_pose(seq, tick_ns, "bench", 1, ident))
-    else:
-        server.publish_now(
-            [(new_pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
-        )
+    them (`new_pose`, not the dataclass __init__), then `os.sched_yield()`, as the daemon
+    does after its write (the write's sync wakeup puts the client on this CPU, to run when
+    the writer sleeps, as the bare relay's producer does right after its `sendall`). The
+    producer calls this directly, as the relay's calls its `sendall` loop: no wrapper of
+    the bench's in between."""
+    publish_pose_now = server.publish_pose_now
+
+    def emit(batch: list[tuple[int, int]]) -> None:
+        if len(batch) == 1:
+            seq, tick_ns = batch[0]
+            publish_pose_now(new_pose(seq, tick_ns, "bench", 1, ident))
+        else:
+            server.publish_now(
+                [(new_pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
+            )
+        _yield()
+
+    return emit
 
 
 def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, dict[int, int], int]:
@@ -171,15 +186,13 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
             server.publish(new_pose(seq, tick_ns, "bench", 1, ident))
         server.flush()  # as the daemon's drain does: written now, not a loop turn later
 
-    def publish_now(batch: list[tuple[int, int]]) -> None:
-        t = time.monotonic_ns()
-        for seq, _ in batch:
-            published[seq] = t
-        _publish_now(server, batch, ident)
-
+    # The direct row stamps nothing per pose (tick -> receive, as the bare relay's): a
+    # dict store a pose would count the bench's bookkeeping as the server's.
     n = _produce(
         rate,
-        publish_now if direct else (lambda b: loop.call_soon_threadsafe(publish_batch, b)),
+        _direct_emit(server, ident)
+        if direct
+        else (lambda b: loop.call_soon_threadsafe(publish_batch, b)),
         time.monotonic() + DURATION_S,
     )
     loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
@@ -296,11 +309,13 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
         asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
         ident = RigTForm()
 
+        emit = _direct_emit(server, ident)
+
         def publish_now(batch: list[tuple[int, int]]) -> None:
             a = now()
             for seq, tick_ns in batch:
                 stamps[seq] = [tick_ns, a]
-            _publish_now(server, batch, ident)
+            emit(batch)
 
         n = _produce(rate, publish_now, time.monotonic() + DURATION_S)
         loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
@@ -371,6 +386,39 @@ def _trim(rows: np.ndarray, n: int, rate: int) -> np.ndarray:
     return rows[(rows[:, 0] > skip) & (rows[:, 0] <= n)]
 
 
+REPEATS = 5
+
+
+def repeats(d: str) -> list[list[str]]:
+    """The direct path (the daemon's) again, `REPEATS` runs a rate, each right after its
+    own bare relay run: one run's ratio moves with the VM (idle vCPUs wake slowly), the
+    median over runs less."""
+    out = []
+    for rate in RATES:
+        got = []
+        for i in range(REPEATS):
+            sub = os.path.join(d, f"again{rate}-{i}")  # fresh socket and output paths
+            os.mkdir(sub)
+            bare = _trim(_run_bare(rate, sub), int(rate * DURATION_S * 2), rate)
+            b50, b99 = _pcts(bare[:, 2] - bare[:, 1])
+            rows, _, n = _run_server(rate, sub, direct=True)
+            rows = _trim(rows, n, rate)
+            d50, d99 = _pcts(rows[:, 2] - rows[:, 1])
+            got.append((d50, d99, b50, b99, os.getloadavg()[0]))
+        out.append(
+            [
+                f"{rate} Hz",
+                ", ".join(
+                    f"{a:.1f} / {c:.1f} us: {a / c:.2f}x ({b / e:.2f}x) @ {ld:.1f}"
+                    for a, b, c, e, ld in got
+                ),
+                f"{np.median([g[0] / g[2] for g in got]):.2f}x",
+                f"{np.median([g[1] / g[3] for g in got]):.2f}x",
+            ]
+        )
+    return out
+
+
 def run() -> str:
     lines = []
     out_rows = []
@@ -439,6 +487,7 @@ def run() -> str:
                     "",
                 ],
             ]
+        again = repeats(d)
         breakdown = [
             row
             for rate in RATES
@@ -450,9 +499,21 @@ def run() -> str:
     lines.append(
         "\nLatest pose wins: when several ticks reach the loop in one wakeup only the "
         "newest is sent, so PoseServer delivers fewer poses than the bare relay at 8 kHz; "
-        "each delivered pose's latency is counted. Client in a separate process; "
-        f"{DURATION_S:g} s per run after {WARMUP_S:g} s warm-up."
+        "each delivered pose's latency is counted. The direct path's producer builds each "
+        "Pose (`new_pose`, as the pipeline does), calls `publish_pose_now` and then "
+        "`os.sched_yield()`, as the daemon's device thread does (bench/results/daemon.md). "
+        "Client in a separate process; "
+        f"{DURATION_S:g} s per run after {WARMUP_S:g} s warm-up, "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end."
     )
+    lines += [
+        "\n### Runs again\n",
+        "`PoseServer.publish_now` in the producer thread -> `PoseClient` (the daemon's path), "
+        f"{REPEATS} more runs a rate, each right after its own bare relay run: p50 ours / "
+        "the relay's, the ratio (p99 ratio) and the load average at the run's end; then the "
+        "medians over the runs.\n",
+        table(["rate", "runs", "median p50 ratio", "median p99 ratio"], again),
+    ]
     lines += [
         "\n### Breakdown\n",
         "Where one pose's time goes, PoseServer path, a separate run with a "
