@@ -285,7 +285,7 @@ def run_replay(args: argparse.Namespace) -> int:
     if "numpy" not in sys.modules:
         # The replay calls no BLAS routine (its numpy is elementwise), and OpenBLAS's
         # thread per core, started when numpy is imported, spun ~0.09 s of CPU on the
-        # other core through the imports (docs/architecture.md, issue 18).
+        # other core through the imports (docs/architecture.md).
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from ..devices.formats.replay import open_recording, parse_speed
     from ..record.replayer import (
