@@ -182,6 +182,7 @@ def run_advancing(cfg: PipelineConfig, readings: list, sizes: list[int]) -> int:
             assert got == (fed[-1], len(fed))
     assert adv_pl.poses() == fed_pl.poses()
     assert adv_pl.state_key() == fed_pl.state_key()
+    assert adv_pl._last_t == fed_pl._last_t  # what ticks and timeouts count from
     return advanced
 
 
@@ -202,3 +203,68 @@ def test_advance_declines_a_drag_that_samples_its_release_velocity():
     assert run_advancing(cfg, readings, [5]) == 0
     answered, _, _ = run_asking(cfg, readings, [5])  # without advance it still answers
     assert answered > 100
+
+
+def test_advance_steps_through_a_rim_crossing():
+    """With `advance` a batch that leaves the sphere is answered, by feed's own step:
+    the re-anchor, the pose and the state after it are feeding's, to the bit."""
+    cfg = scene(mapping=MappingConfig(gain=1.0))
+    fed_pl, adv_pl = Pipeline(cfg), Pipeline(cfg)
+    for pl in (fed_pl, adv_pl):
+        pl.feed(_press())
+    r_px = np.sqrt(adv_pl._devs[DEV].drag.r2)  # the drag sphere's radius, in cursor pixels
+    step = int(r_px * 0.6) + 1
+    # the second reading leaves the sphere, the third stands still, the last moves on
+    batch = [_press(step, 0, t=2_000), _press(step, 3, t=3_000), _press(t=4_000),
+             _press(-2, step, t=5_000)]  # fmt: skip
+    assert adv_pl.newest(batch) is None  # without advance: feed knows, not newest
+    fed = [p for r in batch for p in fed_pl.feed(r)]
+    got = adv_pl.newest(batch, advance=True)
+    assert got is not None
+    pose, count = got
+    assert (pose, count) == (fed[-1], len(fed)) and count == 3
+    assert tuple(pose.rbt.r) == tuple(fed[-1].rbt.r)
+    more = [_press(5, -7, t=6_000 + 1_000 * i) for i in range(30)]  # the new anchor's drag
+    assert adv_pl._last_t == fed_pl._last_t == 5_000
+    assert [p for r in more for p in adv_pl.feed(r)] == [p for r in more for p in fed_pl.feed(r)]
+    assert adv_pl.state_key() == fed_pl.state_key()
+
+
+def test_advance_declines_a_rim_batch_it_cannot_step():
+    """A crossing batch with a button edge or a wheel click in it is still fed."""
+    cfg = scene(mapping=MappingConfig(gain=1.0))
+    pl = Pipeline(cfg)
+    pl.feed(_press())
+    r_px = np.sqrt(pl._devs[DEV].drag.r2)
+    big = int(r_px * 1.5) + 1
+    before = pl.poses()
+    edge = [_press(big, 0, t=2_000), _press(1, 0, b=0, t=3_000)]
+    wheel = [_press(big, 0, t=2_000), RelativeMotion(0, 0, 1, 0, 1, t_ns=3_000, device_id=DEV)]
+    other = [_press(big, 0, t=2_000), RelativeMotion(1, 0, 0, 0, 1, t_ns=3_000, device_id="x")]
+    for batch in (edge, wheel, other):
+        assert pl.newest(batch, advance=True) is None
+    assert pl.poses() == before  # declining changed nothing
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    mode=st.sampled_from(["arcball", "trackball"]),
+    hyper=st.booleans(),
+    target=st.sampled_from([EYE_TARGET, 1]),
+    gain=st.floats(0.05, 20.0),
+    radius=st.floats(0.05, 0.5),
+    moves=st.lists(st.tuples(st.integers(-400, 400), st.integers(-400, 400)), max_size=40),
+    cut=st.integers(1, 12),
+)
+def test_advance_agrees_for_any_drag(mode, hyper, target, gain, radius, moves, cut):
+    """Any drag, leaving the sphere or not: advancing ends where feeding does."""
+    cfg = replace(
+        scene(target=target, mapping=MappingConfig(mode=mode, gain=gain)),
+        sphere_radius=radius,
+        sphere_mapping="hyperbolic" if hyper else "clamp",
+        eye=RigTForm((0.0, 0.3, 4.0), Quat.from_axis_angle((0.2, 1.0, 0.1), 0.4)),
+    )
+    readings = [_press(t=1_000)] + [
+        _press(dx, dy, t=2_000 + 1_000 * i) for i, (dx, dy) in enumerate(moves)
+    ]
+    run_advancing(cfg, readings, [cut])

@@ -716,7 +716,9 @@ class Pipeline:
         With `advance` it also leaves the pipeline where feeding the batch would (cursor,
         pose, seq and time, bit for bit) without making the other poses, when nothing
         else would read them: the drag samples no release velocity (inertia off). It
-        answers only if it did so (None: nothing changed; ask without, then feed)."""
+        answers only if it did so (None: nothing changed; ask without, then feed). With
+        `advance` a batch whose cursor leaves the sphere is answered too: its readings
+        go through feed's own step, re-anchors and all, without the poses."""
         if not batch:
             return None
         r0 = batch[0]
@@ -761,6 +763,8 @@ class Pipeline:
             oy = uy + sy * ny
             rho2 = ox * ox + oy * oy
             if rho2 > r2:
+                if advance and d.trk is None:
+                    return self._advance_stepping(batch, device_id, dev, d)
                 return None
             count += 1
             last = r
@@ -779,6 +783,35 @@ class Pipeline:
             else:
                 self._m._eye = rbt
             self._seq = seq
+        return _pose(seq, last.t_ns, device_id, d.target, rbt), count
+
+    def _advance_stepping(
+        self, batch: Sequence[Reading], device_id: str, dev: _Dev, d: _Drag
+    ) -> tuple[Pose, int] | None:
+        """`newest(batch, advance=True)` for a batch whose cursor leaves the sphere: the
+        re-anchoring is feed's, so each reading goes through feed's own step (the same
+        float operations, in the same order), and only the last pose is made. A user
+        dragging past the ball's edge sends such batches one after another, and feeding
+        them cost a pose's latency 2-3x at 8 kHz (docs/performance.md)."""
+        buttons = dev.buttons
+        for r in batch:  # all of it feed's hot path, or nothing changes
+            if type(r) is not _RM or r.device_id != device_id or r.buttons != buttons:
+                return None
+            if r.wheel:
+                return None
+        step = self._step_free
+        count = 0
+        rbt = None
+        last = batch[0]
+        for r in batch:
+            if type(r) is _RM and (r.dx or r.dy):  # (all of them _RM: checked above)
+                rbt = step(dev, d, r.dx, r.dy)
+                count += 1
+                last = r
+        if rbt is None:  # (not reached: the reading that left the sphere moved)
+            return None
+        self._last_t = batch[-1].t_ns
+        self._seq = seq = self._seq + count
         return _pose(seq, last.t_ns, device_id, d.target, rbt), count
 
     def _relative(self, rd: RelativeMotion) -> list[Pose]:
