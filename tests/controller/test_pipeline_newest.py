@@ -149,6 +149,7 @@ def test_newest_agrees_for_any_drag(mode, hyper, target, gain, radius, moves, cu
         _press(dx, dy, t=2_000 + 1_000 * i) for i, (dx, dy) in enumerate(moves)
     ]
     run_asking(cfg, readings, [cut])
+    run_advancing(cfg, readings, [cut])  # leaving the sphere or not: where feeding ends
 
 
 def test_a_rim_crossing_inside_the_batch_is_declined():
@@ -244,27 +245,3 @@ def test_advance_declines_a_rim_batch_it_cannot_step():
     for batch in (edge, wheel, other):
         assert pl.newest(batch, advance=True) is None
     assert pl.poses() == before  # declining changed nothing
-
-
-@settings(max_examples=150, deadline=None)
-@given(
-    mode=st.sampled_from(["arcball", "trackball"]),
-    hyper=st.booleans(),
-    target=st.sampled_from([EYE_TARGET, 1]),
-    gain=st.floats(0.05, 20.0),
-    radius=st.floats(0.05, 0.5),
-    moves=st.lists(st.tuples(st.integers(-400, 400), st.integers(-400, 400)), max_size=40),
-    cut=st.integers(1, 12),
-)
-def test_advance_agrees_for_any_drag(mode, hyper, target, gain, radius, moves, cut):
-    """Any drag, leaving the sphere or not: advancing ends where feeding does."""
-    cfg = replace(
-        scene(target=target, mapping=MappingConfig(mode=mode, gain=gain)),
-        sphere_radius=radius,
-        sphere_mapping="hyperbolic" if hyper else "clamp",
-        eye=RigTForm((0.0, 0.3, 4.0), Quat.from_axis_angle((0.2, 1.0, 0.1), 0.4)),
-    )
-    readings = [_press(t=1_000)] + [
-        _press(dx, dy, t=2_000 + 1_000 * i) for i, (dx, dy) in enumerate(moves)
-    ]
-    run_advancing(cfg, readings, [cut])
