@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import math
 from pathlib import Path
 
@@ -140,3 +141,16 @@ def test_documented_step_types_match_the_builtin_examples() -> None:
         "pause",
     }
     assert set(BUILTIN_TOML) == {"circle", "figure8", "spin", "drag", "sixdof", "tablet", "demo"}
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_buttons_and_mode_change_only_at_edges(name: str) -> None:
+    """The device reports a button change at its edge, so there must be one wherever the
+    buttons change: steps placed at float seconds (the demo's spin, 6.8 s in) put the
+    change a nanosecond off their nominal edge."""
+    s = builtin(name)
+    edges = s._edges
+    for t in range(0, s.total_ns, 997_000):  # ~1 ms, off every step's own grid
+        i = bisect.bisect_right(edges, t) - 1
+        at_edge, now = s.frame(edges[i] if i >= 0 else 0), s.frame(t)
+        assert (now.buttons, now.mode) == (at_edge.buttons, at_edge.mode), t

@@ -148,6 +148,10 @@ class _Engine:
         self._windows = [w for w in self._windows if w[0] > 0]
         self._accumulate = kind != "absolute"
         self._corrupting = faults.garbage > 0 or faults.extreme > 0
+        # Runs of plain motion between edges go through `_plain_run`: for a relative
+        # device without fault windows or corruption (those look at every event).
+        self._plain = kind == "relative" and not self._windows and not self._corrupting
+        self._last_mode: str = "?"  # the last event's mode (none yet)
         self._edge_cache = (0, -1)  # (after, next edge after it): empty to start
 
     # -- schedule ----------------------------------------------------------
@@ -172,16 +176,21 @@ class _Engine:
                     best = cand
         return best
 
-    def next_time(self) -> int:
+    def _edge_after_last(self) -> int:
         last = self.last_t
-        k = last // self.period + 1 if last >= 0 else 0
-        ts = k * self.period
         # The next edge after `last` is the same for every `last` up to it: keep it.
         lo, te = self._edge_cache
         if not lo <= last < te:
             nxt = self._next_edge(last)
             te = _NO_EDGE if nxt is None else nxt
             self._edge_cache = (last, te)
+        return te
+
+    def next_time(self) -> int:
+        last = self.last_t
+        k = last // self.period + 1 if last >= 0 else 0
+        ts = k * self.period
+        te = self._edge_after_last()
         return ts if ts < te else te
 
     def unplug_end(self, t: int) -> int:
@@ -212,7 +221,10 @@ class _Engine:
 
     def advance(self, t_end: int) -> tuple[list[Reading], _Lost | None]:
         out: list[Reading] = []
+        plain = self._plain
         while True:
+            if plain and self._last_mode == "" and self._prev is not None:
+                self._plain_run(t_end, out)
             tau = self.next_time()
             if tau > t_end:
                 return out, None
@@ -226,6 +238,44 @@ class _Engine:
 
     # -- one event ---------------------------------------------------------
 
+    def _plain_run(self, t_end: int, out: list[Reading]) -> None:
+        """The events up to `t_end` before the next edge, while the last one was plain
+        motion and the hand stays in steps that hold its buttons: only the hand's
+        position changes, and `_relative`'s common case is all there is to do (this runs
+        8000 times a second; `_event` for each costs ~3x as much). The readings are
+        `_event`'s; whatever else comes is left to it."""
+        script, period, last = self.script, self.period, self.last_t
+        ts = (last // period + 1) * period
+        stop = min(t_end, self._edge_after_last() - 1)
+        if not script.loop:
+            stop = min(stop, script.total_ns - 1)  # past the end the buttons are let go
+        if stop < ts:
+            return
+        prev, b, seq, idle = self._prev, self._prev_buttons, self.seq, self.idle
+        assert prev is not None and b is not None
+        run = script.positions(ts, period, (stop - ts) // period + 1, b)
+        if not run:
+            return
+        px, py, pw, ph = prev
+        nz, gauss = self.noise, self._noise_rng.gauss
+        t_ns, dev = self.t0 + ts, self.device_id
+        for fx, fy, fw, fh in run:
+            if nz > 0:
+                x, y = round(fx + gauss(0.0, nz)), round(fy + gauss(0.0, nz))
+            else:
+                x, y = round(fx), round(fy)
+            w, h = round(fw), round(fh)
+            if x != px or y != py or w != pw or h != ph or idle:
+                seq += 1
+                out.append(RelativeMotion(
+                    x - px, y - py, w - pw, h - ph, b, t_ns=t_ns, seq=seq, device_id=dev
+                ))  # fmt: skip
+            px, py, pw, ph = x, y, w, h
+            t_ns += period
+        self.seq = seq
+        self._prev = (px, py, pw, ph)
+        self.last_t = ts + (len(run) - 1) * period
+
     def _event(self, tau: int, out: list[Reading]) -> _Lost | None:
         self.last_t = tau
         # mode_at(tau), without sampling the script twice (this runs 8000 times a second)
@@ -234,6 +284,7 @@ class _Engine:
         if not mode:
             frame = self.script.frame(tau, accumulate=self._accumulate)
             mode = frame.mode
+        self._last_mode = mode
         if mode == "unplug":
             if self._unplugged:
                 return None

@@ -37,6 +37,10 @@ BUTTONS: dict[str, int] = {"none": 0, "left": 1, "right": 2, "middle": 4, "fourt
 NS = 1_000_000_000
 ZERO6: tuple[float, float, float, float, float, float] = (0.0,) * 6
 AXES = ("tx", "ty", "tz", "rx", "ry", "rz")
+Pos = tuple[float, float, float, float]
+"""A hand's x, y, wheel and hwheel: what a relative device's readings are made of."""
+_ZERO4: Pos = (0.0, 0.0, 0.0, 0.0)
+_EDGE_SLOP = 2  # ns either side of an edge's nominal time to look for its change
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,22 +88,38 @@ class Step:
     params: Mapping[str, Any] = field(default_factory=dict)
     sample: Callable[[float], Local] = field(default=lambda t: Local(), compare=False)
     edges: tuple[float, ...] = ()  # local times (s) where the buttons change inside the step
+    # For a step whose buttons are `held` throughout (and no fault mode): `sample`'s
+    # (x, y, wheel, hwheel) alone, which its `sample` is built on. `Script.positions`
+    # samples those without a Local each (the simulated device's 8 kHz runs).
+    pos: Callable[[float], Pos] | None = field(default=None, compare=False)
+    held: int = 0
+
+
+def _moving(typ: str, d: float, p: Mapping[str, Any], pos: Callable[[float], Pos], b: int) -> Step:
+    """A step whose buttons are `b` throughout and whose hand is at `pos(t)`."""
+    drag = bool(b)
+
+    def sample(t: float) -> Local:
+        x, y, w, h = pos(t)
+        return Local(x, y, w, h, buttons=b, drag=drag)
+
+    return Step(typ, d, p, sample, pos=pos, held=b)
 
 
 def _pause(p: Mapping[str, Any], d: float) -> Step:
     b = p["buttons"]
-    return Step("pause", d, p, lambda t: Local(buttons=b))
+    return Step("pause", d, p, lambda t: Local(buttons=b), pos=lambda t: _ZERO4, held=b)
 
 
 def _move(p: Mapping[str, Any], d: float, *, typ: str) -> Step:
     dx, dy, ease = p["dx"], p["dy"], p["easing"]
     b = p["buttons"] if typ == "drag" else 0
 
-    def sample(t: float) -> Local:
+    def pos(t: float) -> Pos:
         e = _ease(ease, t / d)
-        return Local(dx * e, dy * e, buttons=b, drag=bool(b))
+        return dx * e, dy * e, 0.0, 0.0
 
-    return Step(typ, d, p, sample)
+    return _moving(typ, d, p, pos, b)
 
 
 def _circle(p: Mapping[str, Any], d: float) -> Step:
@@ -112,30 +132,28 @@ def _circle(p: Mapping[str, Any], d: float) -> Step:
 
     x0, y0 = pt(a0)
 
-    def sample(t: float) -> Local:
+    def pos(t: float) -> Pos:
         e = _ease(ease, t / d)
         if e >= 1.0:
-            x, y = 0.0, 0.0  # exactly closed, whatever the float error of cos(2*pi*n)
-        else:
-            x, y = pt(a0 + sign * 2.0 * math.pi * turns * e)
-            x, y = x - x0, y - y0
-        return Local(x, y, buttons=b, drag=bool(b))
+            return _ZERO4  # exactly closed, whatever the float error of cos(2*pi*n)
+        x, y = pt(a0 + sign * 2.0 * math.pi * turns * e)
+        return x - x0, y - y0, 0.0, 0.0
 
-    return Step("circle", d, p, sample)
+    return _moving("circle", d, p, pos, b)
 
 
 def _figure8(p: Mapping[str, Any], d: float) -> Step:
     a, loops, ease, b = p["size"], p["loops"], p["easing"], p["buttons"]
 
-    def sample(t: float) -> Local:
+    def pos(t: float) -> Pos:
         e = _ease(ease, t / d)
         if e >= 1.0:
-            return Local(buttons=b, drag=bool(b))
+            return _ZERO4
         phi = 2.0 * math.pi * loops * e
         # Gerono's lemniscate: starts and ends at the crossing point.
-        return Local(a * math.sin(phi), 0.5 * a * math.sin(2.0 * phi), buttons=b, drag=bool(b))
+        return a * math.sin(phi), 0.5 * a * math.sin(2.0 * phi), 0.0, 0.0
 
-    return Step("figure8", d, p, sample)
+    return _moving("figure8", d, p, pos, b)
 
 
 def _spin(p: Mapping[str, Any], d: float) -> Step:
@@ -177,12 +195,12 @@ def _click(p: Mapping[str, Any], d: float) -> Step:
 def _wheel(p: Mapping[str, Any], d: float) -> Step:
     v, h = p["clicks"], p["hclicks"]
 
-    def sample(t: float) -> Local:
+    def pos(t: float) -> Pos:
         # Rounding the ramp places each notch in the middle of its share of the time.
         u = min(1.0, t / d)
-        return Local(wheel=v * u, hwheel=h * u)
+        return 0.0, 0.0, v * u, h * u
 
-    return Step("wheel", d, p, sample)
+    return _moving("wheel", d, p, pos, 0)
 
 
 def _push(p: Mapping[str, Any], d: float) -> Step:
@@ -324,13 +342,21 @@ class Script:
         cands: set[int] = set(starts)
         for st, s in zip(starts, self.steps, strict=True):
             cands.update(st + round(e * NS) for e in s.edges)
-        edges = [e for e in sorted(cands) if self._changes_at(e)]
-        object.__setattr__(self, "_edges", tuple(edges))
+        # A step's own edges are local times in float seconds, so the change its sample
+        # makes can fall a nanosecond either side of the candidate (the demo's spin, 6.8 s
+        # in): the edge is where the change is, or a release would wait for the next tick.
+        found = {
+            e
+            for c in cands
+            for e in range(max(0, c - _EDGE_SLOP), min(t, c + _EDGE_SLOP + 1))
+            if self._changes_at(e)
+        }
+        object.__setattr__(self, "_edges", tuple(sorted(found)))
 
     # -- evaluation --------------------------------------------------------
 
-    def _local(self, t: int) -> tuple[int, Local]:
-        """(index, state) for a time inside [0, total)."""
+    def _index(self, t: int) -> int:
+        """The step playing at a time inside [0, total)."""
         starts = self._starts
         lo, hi = 0, len(starts) - 1
         while lo < hi:  # last start <= t
@@ -339,8 +365,12 @@ class Script:
                 lo = mid
             else:
                 hi = mid - 1
-        s = self.steps[lo]
-        return lo, s.sample((t - starts[lo]) / NS)
+        return lo
+
+    def _local(self, t: int) -> tuple[int, Local]:
+        """(index, state) for a time inside [0, total)."""
+        i = self._index(t)
+        return i, self.steps[i].sample((t - self._starts[i]) / NS)
 
     def _state(self, t: int) -> tuple[float, float, float, float, Local]:
         i, loc = self._local(t)
@@ -373,6 +403,42 @@ class Script:
             e = self._origins[-1]
             x, y, w, h = x + laps * e.x, y + laps * e.y, w + laps * e.wheel, h + laps * e.hwheel
         return Frame(x, y, loc.buttons, w, h, loc.axes, loc.drag, loc.mode)
+
+    def positions(self, t_ns: int, period_ns: int, n: int, buttons: int) -> list[Pos]:
+        """`frame(t)`'s (x, y, wheel, hwheel) for t = t_ns, t_ns + period_ns, ... (up to n
+        times, t_ns >= 0, laps accumulating) while the hand is in steps that hold `buttons`
+        throughout: the simulated device's plain motion, sampled without a binary search
+        or a Frame each (this runs 8000 times a second). It stops short at the first
+        time in any other step (a click, a spin's strokes, a push, a fault, other
+        buttons), whose buttons are for `frame` to say. The sums are `frame`'s, so the
+        values are too, to the bit. A script that does not loop must not be asked past
+        its end."""
+        total, starts, steps, origins = self.total_ns, self._starts, self.steps, self._origins
+        last = len(steps) - 1
+        end = origins[-1]
+        ex, ey, ew, eh = end.x, end.y, end.wheel, end.hwheel
+        laps, t = divmod(t_ns, total)
+        nxt = 0  # where the step being sampled ends (none yet: t >= 0 finds the first)
+        out: list[Pos] = []
+        for _ in range(n):
+            if t >= nxt:  # into the next step, or the next lap: once a step, not a sample
+                if t >= total:
+                    laps, t = laps + t // total, t % total
+                i = self._index(t)
+                s = steps[i]
+                if s.pos is None or s.held != buttons:
+                    break
+                pos = s.pos
+                nxt = starts[i + 1] if i < last else total
+                o, st = origins[i], starts[i]
+                ox, oy, ow, oh = o.x, o.y, o.wheel, o.hwheel
+            x, y, w, h = pos((t - st) / NS)
+            x, y, w, h = ox + x, oy + y, ow + w, oh + h
+            if laps:
+                x, y, w, h = x + laps * ex, y + laps * ey, w + laps * ew, h + laps * eh
+            out.append((x, y, w, h))
+            t += period_ns
+        return out
 
     def next_edge(self, after_ns: int) -> int | None:
         """The first time > `after_ns` where the buttons or the fault mode change."""
