@@ -11,7 +11,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from trackballd.devices.readings import RelativeMotion
 from trackballd.devices.serial import PROTOCOLS, decoder_for
+from trackballd.devices.serial.decoders import TextDecoder
 from trackballd.devices.serial.encode import PacketEncoder
 from trackballd.errors import DeviceError
 
@@ -290,3 +292,94 @@ def test_text_round_trip_split_at_every_boundary(rows) -> None:
     for k in range(0, len(stream) + 1, max(1, len(stream) // 25)):
         d = decoder_for("text")
         assert d.feed(stream[:k]) + d.feed(stream[k:]) == whole
+
+
+def _text_counts(d: TextDecoder) -> tuple[int, int, int, int, int, bytes, bool]:
+    return d.dropped, d.bad_lines, d.comments, d.packets, d.seq, bytes(d._line), d._overflow
+
+
+_TEXTISH = st.lists(
+    st.one_of(
+        st.sampled_from([b"\n", b"\r\n", b"#", b" ", b",", b"-", b"+", b"12", b"300", b"\xca"]),
+        st.binary(max_size=6),
+        st.builds(lambda n: b"7" * n, st.integers(0, 40)),  # about the max_line
+        st.builds(lambda a, b: f"{a} {b}\n".encode(), st.integers(-999, 999), i8),  # good lines
+    ),
+    max_size=40,
+).map(b"".join)
+
+
+@FAST
+@given(
+    chunks=st.lists(_TEXTISH, max_size=6),
+    max_line=st.one_of(st.integers(3, 9), st.just(128)),  # about a good line's length
+    mask7=st.booleans(),
+    resync=st.booleans(),
+)
+def test_text_lines_at_once_are_the_bytes_one_by_one(
+    chunks: list[bytes], max_line: int, mask7: bool, resync: bool
+) -> None:
+    """TextDecoder.feed takes a chunk a line at a time; `_byte` for each byte is the
+    reference: the same readings and every counter the same, after every chunk (long
+    lines torn across chunks, CRs, comments, high bits, silences that drop a partial)."""
+    kw = {"max_line": max_line, "mask7": mask7, "resync_ms": 1.0 if resync else 0.0}
+    fast, ref = TextDecoder(**kw), TextDecoder(**kw)  # type: ignore[arg-type]
+    for i, chunk in enumerate(chunks):
+        t = i * 3_000_000  # 3 ms apart: a resync drops a partial line each time
+        got = fast.feed(chunk, t)
+        want: list[RelativeMotion] = []
+        if chunk:
+            ref._resync(t)
+            for b in chunk:
+                ref._byte(b, t, want)
+        assert got == want
+        assert _text_counts(fast) == _text_counts(ref)
+
+
+_NUMBER = st.one_of(
+    st.sampled_from([-32769, -32768, 32767, 32768, -128, -127, -1, 0, 127, 128, 255, 256]),
+    st.integers(-300, 300),
+    st.integers(-999_999, 999_999),
+).map(lambda v: str(v).encode())
+_WEIRD = st.sampled_from(
+    [b"+5", b"-0", b"+-1", b"007", b"0000001", b"1234567", b"12a", b"", b"#3", b"\xb2"]
+)
+_FIELDISH = st.one_of(_NUMBER, _NUMBER, _NUMBER, _WEIRD)
+
+
+@settings(max_examples=500, deadline=None)
+@given(
+    fields=st.lists(_FIELDISH, min_size=1, max_size=6),
+    seps=st.lists(st.sampled_from([b" ", b"\t", b",", b", ", b"  ", b"\r", b"\x0b"]), min_size=8),
+    ends=st.tuples(st.sampled_from([b"", b" ", b",", b"\t"]), st.sampled_from([b"", b"\r", b" ,"])),
+)
+def test_text_good_line_shortcut_is_the_field_by_field_parse(
+    fields: list[bytes], seps: list[bytes], ends: tuple[bytes, bytes]
+) -> None:
+    line = ends[0] + b"".join(f + sep for f, sep in zip(fields, seps, strict=False))[:-1] + ends[1]
+    fast, ref = TextDecoder(device_id="d"), TextDecoder(device_id="d")
+    got: list[RelativeMotion] = []
+    want: list[RelativeMotion] = []
+    fast._line_done(line, 9, got)
+    ref._line_parsed(line, 9, want)
+    assert got == want
+    assert _text_counts(fast) == _text_counts(ref)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6])
+def test_text_good_line_shortcut_at_every_limit(n: int) -> None:
+    """Each field at each side of its range, in lines of every length: the shortcut
+    takes a line only when the field-by-field parse does, and reads it the same."""
+    edges = [-32769, -32768, -128, -127, -1, 0, 127, 128, 255, 256, 32767, 32768]
+    digits = [b"000001", b"0000001", b"+000001", b"-0000001"]  # at most 6 digits
+    for i in range(n):
+        for v in [str(e).encode() for e in edges] + digits:
+            fields = [b"0"] * n
+            fields[i] = v
+            line = b" ".join(fields)
+            fast, ref = TextDecoder(), TextDecoder()
+            got: list[RelativeMotion] = []
+            want: list[RelativeMotion] = []
+            fast._line_done(line, 1, got)
+            ref._line_parsed(line, 1, want)
+            assert (got, _text_counts(fast)) == (want, _text_counts(ref)), line

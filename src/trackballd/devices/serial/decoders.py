@@ -15,6 +15,7 @@ where sources disagree are in docs/serial.md.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -86,6 +87,12 @@ class _Base:
         out: list[RelativeMotion] = []
         if not data:
             return out
+        self._resync(t_ns)
+        for b in data:
+            self._byte(b, t_ns, out)
+        return out
+
+    def _resync(self, t_ns: int) -> None:
         if (
             self.resync_ns > 0
             and self._last_t is not None
@@ -96,9 +103,6 @@ class _Base:
             self.dropped += self._pending()
             self._drop_partial()
         self._last_t = t_ns
-        for b in data:
-            self._byte(b, t_ns, out)
-        return out
 
     def _emit(
         self,
@@ -329,6 +333,21 @@ class MouseSystemsDecoder(_Base):
         self._half_sent = False
 
 
+_MASK7 = bytes(b & 0x7F for b in range(256))
+# A text line of 2-5 fields as `TextDecoder._parse` reads them after `strip` and `split`
+# (a sign, 1-6 ASCII digits; runs of whitespace and commas between and around them);
+# anything else, and any value out of range, goes the long way, which says what is wrong.
+_SEP = rb"[ \t\n\r\x0b\x0c,]"
+_FIELD = rb"([+-]?[0-9]{1,6})"
+_GOOD_LINE = re.compile(
+    _SEP + b"*" + _FIELD
+    + b"(?:" + _SEP + b"+" + _FIELD
+    + b"(?:" + _SEP + b"+" + _FIELD
+    + b"(?:" + _SEP + b"+" + _FIELD
+    + b"(?:" + _SEP + b"+" + _FIELD + b")?)?)?)" + _SEP + b"*"
+).fullmatch  # fmt: skip
+
+
 class TextDecoder(_Base):
     """The `text` line protocol for DIY trackballs (docs/serial.md#text).
 
@@ -363,7 +382,47 @@ class TextDecoder(_Base):
         self._line.clear()
         self._overflow = False
 
+    def feed(self, data: bytes, t_ns: int = 0) -> list[RelativeMotion]:
+        """`_byte` for each byte, a line at a time: a trackball sending this at 8 kHz
+        sends ~100 k bytes a second, and a Python call a byte cost more than the rest of
+        a reading's way to the client. Same readings, same counts."""
+        out: list[RelativeMotion] = []
+        if not data:
+            return out
+        self._resync(t_ns)
+        if self.mask7:
+            data = data.translate(_MASK7)
+        *ended, tail = data.split(b"\n")
+        line, max_line = self._line, self.max_line
+        for seg in ended:
+            if self._overflow:  # the rest of a line already too long, and its LF
+                self._overflow = False
+                self.dropped += len(seg) + 1
+                self.bad_lines += 1
+            elif len(line) + len(seg) > max_line:
+                self.dropped += len(line) + len(seg) + 1
+                self.bad_lines += 1
+                line.clear()
+            elif line:
+                line += seg
+                whole = bytes(line)
+                line.clear()
+                self._line_done(whole, t_ns, out)
+            else:
+                self._line_done(seg, t_ns, out)
+        if tail:
+            if self._overflow:
+                self.dropped += len(tail)
+            elif len(line) + len(tail) > max_line:
+                self.dropped += len(line) + len(tail)
+                line.clear()
+                self._overflow = True
+            else:
+                line += tail
+        return out
+
     def _byte(self, b: int, t_ns: int, out: list[RelativeMotion]) -> None:
+        """One byte: the reference `feed` keeps to (tests/devices/serial)."""
         if self.mask7:
             b &= 0x7F
         if b == 0x0A:
@@ -389,6 +448,30 @@ class TextDecoder(_Base):
     _LIMITS = ((-32768, 32767), (-32768, 32767), (0, 255), (-127, 127), (-127, 127))
 
     def _line_done(self, line: bytes, t_ns: int, out: list[RelativeMotion]) -> None:
+        m = _GOOD_LINE(line)
+        if m is not None:  # the usual line, in one match: the same fields `_parse` finds
+            dx, dy, buttons, wheel, hwheel = m.groups(b"0")
+            v = int(dx), int(dy), int(buttons), int(wheel), int(hwheel)
+            if (
+                -32768 <= v[0] <= 32767
+                and -32768 <= v[1] <= 32767
+                and 0 <= v[2] <= 255
+                and -127 <= v[3] <= 127
+                and -127 <= v[4] <= 127
+            ):
+                self.packets += 1
+                self.seq += 1
+                out.append(
+                    RelativeMotion(
+                        v[0], v[1], v[3], v[4], v[2], t_ns=t_ns, seq=self.seq,
+                        device_id=self.device_id,
+                    )
+                )  # fmt: skip
+                return
+        self._line_parsed(line, t_ns, out)
+
+    def _line_parsed(self, line: bytes, t_ns: int, out: list[RelativeMotion]) -> None:
+        """Any line, field by field: what `_GOOD_LINE` shortcuts, and everything else."""
         s = line.rstrip(b"\r").strip()
         if not s:
             return
