@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import signal
 import socket
 import statistics
 import struct
@@ -376,6 +377,7 @@ def run() -> str:
                 ]
             )
     again = repeats()
+    pool = pooled(1000, (_default_coalesce_us(),)) + pooled(8000, SWEEP_US)
     with tempfile.TemporaryDirectory() as d:
         stages = [row for rate in (1000, 8000) for row in breakdown(rate, DURATION_S, d)]
     return (
@@ -436,6 +438,30 @@ def run() -> str:
             ],
             again,
         )
+        + "\n\n### Pooled\n\n"
+        f"The relay and the daemon at each window, read-stamped, in {POOL_S:.0f} s slices "
+        f"taken in turn, {POOL_ROUNDS} rounds (the order turning each round), every "
+        "slice's samples pooled per peer: a daemon started once per window and held with "
+        f"SIGSTOP while the others run, measured {POOL_SETTLE_S:.1f} s after its SIGCONT; "
+        "the relay started for each slice, its first "
+        f"{POOL_SETTLE_S:.1f} s left out alike. A VM stall then lands in a slice of each "
+        "peer alike, where the single runs above can catch it in the daemon's run and not "
+        "the relay's or the other way round (their p99 ratios moved 0.4-2.1x from run to "
+        "run). CPU: all the process's threads, from /proc's schedstat, over the measured "
+        "slices; the relay's is its two processes'. Samples: one per pose the client got "
+        "(the newest of each window) against one per message.\n\n"
+        + table(
+            [
+                "input rate",
+                "coalesce_us",
+                "daemon p50 / p99",
+                "relay p50 / p99",
+                "ratio p50 / p99",
+                "CPU daemon / relay",
+                "samples daemon / relay",
+            ],
+            pool,
+        )
         + "\n\n### Breakdown\n\n"
         "Where one pose's time goes on the direct path, default configuration, the "
         "read-stamped simulator, a separate run of the same daemon under "
@@ -490,6 +516,135 @@ def repeats() -> list[list[str]]:
                 ]
             )
     return out
+
+
+# Pooled: the relay and the daemon (at each window) measured in short slices taken in
+# turn, many times over, and each one's samples pooled. A VM stall then falls on a slice
+# of each alike, where a single run of each (the table above) can catch it in one and
+# not the other: that is what moved the 8 kHz p99 ratio by 2x from run to run.
+POOL_ROUNDS = 8
+POOL_S = 1.0
+POOL_SETTLE_S = 0.3  # after SIGCONT: the simulator skips what it missed, then runs on
+
+
+def _sched_cpu_ns(pid: int) -> int:
+    """CPU time of all the process's threads, ns (/proc's schedstat: finer than ticks)."""
+    total = 0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            total += int((task / "schedstat").read_text().split()[0])
+    return total
+
+
+@contextlib.contextmanager
+def _stopped_daemon(rate_hz: int, daemon_toml: str, d: str) -> Any:
+    """A daemon on the read-stamped simulator with a connected client, SIGSTOPped: the
+    caller SIGCONTs it for each slice it measures."""
+    from trackballd.stream.client import PoseClient
+
+    tag = str(abs(hash(daemon_toml)))
+    sock, cfg, script = (os.path.join(d, f"{tag}.{x}") for x in ("sock", "toml", "gesture"))
+    Path(script).write_text(_SCRIPT)
+    Path(cfg).write_text(
+        f'[[devices]]\nurl = "sim://script/{script}?rate={rate_hz}&stamp=read"\nid = "dev"\n'
+        f"[scene]\nsphere_radius = 1.0\n[daemon]\n{daemon_toml}\n"
+    )
+    env = dict(os.environ, HOME=d, XDG_CONFIG_HOME=d)
+    with open(os.path.join(d, f"{tag}.log"), "w") as log_file:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "trackballd", "run", "--config", cfg, "--socket", sock],
+            env=env,
+            stderr=log_file,
+        )
+    try:
+        c = PoseClient(sock, reconnect=False)
+        deadline = time.monotonic() + 10
+        while True:
+            try:
+                c.connect(timeout=1)
+                break
+            except Exception:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.05)
+        # Stopped on purpose between slices: no heartbeat is missed (the client's check
+        # would end the connection after 3 s of silence).
+        c._hb_timeout = None
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:  # warm-up
+            c.recv(timeout=1)
+        os.kill(proc.pid, signal.SIGSTOP)
+        yield proc, c
+        c.close()
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(proc.pid, signal.SIGCONT)
+        proc.terminate()
+        proc.wait(10)
+
+
+def _slice(proc: subprocess.Popen[bytes], c: Any) -> tuple[list[float], float]:
+    """One slice of a stopped daemon: its latencies (us) and its CPU (% of one core)."""
+    os.kill(proc.pid, signal.SIGCONT)
+    try:
+        t_end = time.monotonic() + POOL_SETTLE_S
+        while time.monotonic() < t_end:
+            c.recv(timeout=0.5)
+        lat: list[float] = []
+        cpu0, w0 = _sched_cpu_ns(proc.pid), time.monotonic_ns()
+        t_end = time.monotonic() + POOL_S
+        while time.monotonic() < t_end:
+            p = c.recv(timeout=0.5)
+            if p is not None:
+                lat.append((time.monotonic_ns() - p.t_ns) / 1e3)
+        cpu = (_sched_cpu_ns(proc.pid) - cpu0) / (time.monotonic_ns() - w0) * 100
+    finally:
+        os.kill(proc.pid, signal.SIGSTOP)
+    return lat, cpu
+
+
+def pooled(rate_hz: int, windows_us: tuple[int, ...]) -> list[list[str]]:
+    """The relay and a daemon at each window, POOL_ROUNDS rounds of a POOL_S slice each
+    (the order turning round by round), every slice's samples pooled per peer."""
+    lat: dict[int, list[float]] = {us: [] for us in windows_us}
+    cpu: dict[int, list[float]] = {us: [] for us in windows_us}
+    bare: list[float] = []
+    bare_cpu: list[float] = []
+    with tempfile.TemporaryDirectory() as d, contextlib.ExitStack() as stack:
+        daemons = {
+            us: stack.enter_context(_stopped_daemon(rate_hz, f"coalesce_us = {us}", d))
+            for us in windows_us
+        }
+        peers: list[int | None] = [None, *windows_us]  # None: the relay
+        for k in range(POOL_ROUNDS):
+            for who in peers[k % len(peers) :] + peers[: k % len(peers)]:
+                if who is None:  # settled as the daemon is: its start-up left out too
+                    b, bc = bare_relay(rate_hz, POOL_SETTLE_S + POOL_S)
+                    bare += b[round(POOL_SETTLE_S * rate_hz) :]
+                    bare_cpu.append(bc)
+                else:
+                    got, gc = _slice(*daemons[who])
+                    lat[who] += got
+                    cpu[who].append(gc)
+    b50, b99 = statistics.median(bare), _pct(bare, 99)
+    bc = statistics.fmean(bare_cpu)
+    rows = []
+    for us in windows_us:
+        xs = lat[us]
+        p50, p99, c = statistics.median(xs), _pct(xs, 99), statistics.fmean(cpu[us])
+        mark = " (the default)" if us == _default_coalesce_us() else ""
+        rows.append(
+            [
+                f"{rate_hz} Hz",
+                f"{us} us{mark}",
+                f"{p50:.0f} / {p99:.0f} us",
+                f"{b50:.0f} / {b99:.0f} us",
+                f"{p50 / b50:.2f}x / {p99 / b99:.2f}x",
+                f"{c:.1f} % / {bc:.1f} % = {c / bc:.2f}x",
+                f"{len(xs)} / {len(bare)}",
+            ]
+        )
+    return rows
 
 
 def _default_coalesce_us() -> int:
