@@ -315,6 +315,7 @@ def daemon_run(
         "taken": taken,
         "dropped": dropped if taken >= 0 else -1,
         "client_rows": client_rows,
+        "lat": lat,
     }
 
 
@@ -426,7 +427,8 @@ def run() -> str:
         f"The default configuration and its fed-first peer, read-stamped, {REPEATS} more runs "
         f"each, alternating, {REPEAT_S:.0f} s a run, each beside its own bare relay run: "
         "p50 ratio to the relay (p99 ratio), the daemon's CPU / the relay's, the load "
-        "average at the run's end; then the median over the runs.\n\n"
+        "average at the run's end; then the median over the runs, and the ratio of every "
+        "run's samples pooled, the daemon's against the relay's.\n\n"
         + table(
             [
                 "input rate",
@@ -435,6 +437,7 @@ def run() -> str:
                 "median p50 ratio",
                 "median p99 ratio",
                 "median CPU ratio",
+                "pooled p50 / p99 ratio",
             ],
             again,
         )
@@ -491,10 +494,13 @@ def repeats() -> list[list[str]]:
     out = []
     for rate in (1000, 8000):
         got: dict[str, list[tuple[float, float, float, float]]] = {p: [] for p, _ in paths}
+        pool: dict[str, tuple[list[float], list[float]]] = {p: ([], []) for p, _ in paths}
         for _ in range(REPEATS):
             for name, env in paths:
                 bare, bare_cpu = bare_relay(rate, REPEAT_S)
                 dm = daemon_run(rate, REPEAT_S, "sim", env_extra=env)
+                pool[name][0].extend(dm["lat"])
+                pool[name][1].extend(bare)
                 got[name].append(
                     (
                         dm["p50"] / statistics.median(bare),
@@ -505,6 +511,7 @@ def repeats() -> list[list[str]]:
                 )
         for name, _ in paths:
             xs = got[name]
+            ours, theirs = pool[name]
             out.append(
                 [
                     f"{rate} Hz",
@@ -513,6 +520,8 @@ def repeats() -> list[list[str]]:
                     f"{statistics.median(x[0] for x in xs):.2f}x",
                     f"{statistics.median(x[1] for x in xs):.2f}x",
                     f"{statistics.median(x[2] for x in xs):.2f}x",
+                    f"{statistics.median(ours) / statistics.median(theirs):.2f}x / "
+                    f"{_pct(ours, 99) / _pct(theirs, 99):.2f}x",
                 ]
             )
     return out

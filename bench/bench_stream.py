@@ -396,6 +396,8 @@ def repeats(d: str) -> list[list[str]]:
     out = []
     for rate in RATES:
         got = []
+        pool_bare: list[np.ndarray] = []
+        pool_direct: list[np.ndarray] = []
         for i in range(REPEATS):
             sub = os.path.join(d, f"again{rate}-{i}")  # fresh socket and output paths
             os.mkdir(sub)
@@ -405,6 +407,10 @@ def repeats(d: str) -> list[list[str]]:
             rows = _trim(rows, n, rate)
             d50, d99 = _pcts(rows[:, 2] - rows[:, 1])
             got.append((d50, d99, b50, b99, os.getloadavg()[0]))
+            pool_bare.append(bare[:, 2] - bare[:, 1])
+            pool_direct.append(rows[:, 2] - rows[:, 1])
+        pb50, pb99 = _pcts(np.concatenate(pool_bare))
+        pd50, pd99 = _pcts(np.concatenate(pool_direct))
         out.append(
             [
                 f"{rate} Hz",
@@ -414,6 +420,8 @@ def repeats(d: str) -> list[list[str]]:
                 ),
                 f"{np.median([g[0] / g[2] for g in got]):.2f}x",
                 f"{np.median([g[1] / g[3] for g in got]):.2f}x",
+                f"{pd50:.1f} / {pd99:.1f} against {pb50:.1f} / {pb99:.1f} us: "
+                f"{pd50 / pb50:.2f}x / {pd99 / pb99:.2f}x",
             ]
         )
     return out
@@ -511,8 +519,12 @@ def run() -> str:
         "`PoseServer.publish_now` in the producer thread -> `PoseClient` (the daemon's path), "
         f"{REPEATS} more runs a rate, each right after its own bare relay run: p50 ours / "
         "the relay's, the ratio (p99 ratio) and the load average at the run's end; then the "
-        "medians over the runs.\n",
-        table(["rate", "runs", "median p50 ratio", "median p99 ratio"], again),
+        "medians over the runs; and every run's samples pooled, ours against the "
+        "relay's (a stall in one run weighs as much as in any other).\n",
+        table(
+            ["rate", "runs", "median p50 ratio", "median p99 ratio", "pooled p50 / p99"],
+            again,
+        ),
     ]
     lines += [
         "\n### Breakdown\n",
