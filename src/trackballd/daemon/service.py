@@ -186,12 +186,18 @@ class Daemon:
         # processes readings (a device thread on the direct path, else the loop) and by
         # the loop's controls, reload and housekeeping, so poses keep one total order.
         self._lock = threading.RLock()
-        # Direct path: with only the pose stream as output, a device thread computes its
-        # batch's poses and writes them to the clients itself (PoseServer.publish_now),
-        # without waking the loop. The other outputs are loop-only, so with any of them
-        # on, every batch goes through the loop (_push -> _drain). TRACKBALLD_DIRECT_PATH=0
-        # turns it off (benchmarks compare the two; a way to bisect a problem).
+        # Direct path: a device thread computes its batch's poses and writes them to the
+        # pose stream's clients itself (PoseServer.publish_now), without waking the loop.
+        # The web page's and OSC's code is loop-only: with one of them on, each target's
+        # newest pose waits for them in `_for_loop` (latest wins, superseded counted)
+        # and the loop is asked once to send them; with spnav or opentrack on (their
+        # state follows every reading), every batch goes through the loop (_push ->
+        # _drain). TRACKBALLD_DIRECT_PATH=0 turns it off (benchmarks compare the two; a
+        # way to bisect a problem).
         self.direct = os.environ.get("TRACKBALLD_DIRECT_PATH", "1") != "0"
+        self._for_loop: dict[int, tuple[Pose, int]] = {}  # target -> (newest, superseded)
+        self._for_loop_asked = False
+        self.direct_batches = 0  # batches a device thread processed (the rest: the loop)
         # On the direct path a batch's newest pose goes out before the batch is fed, when
         # the pipeline knows it (`Pipeline.newest`). TRACKBALLD_NEWEST_FIRST=0: after, as
         # before (the benchmark's peer; the poses are the same either way).
@@ -454,24 +460,28 @@ class Daemon:
 
     def _push_direct(self, batch: list[Reading]) -> bool:
         """The drain, in the device thread: feed, record, write each target's newest pose
-        to the clients (before feeding, when `Pipeline.newest` knows it). Not while the
-        loop has batches queued (they go first, in order) or when the batch carries a
-        status (the loop announces those)."""
+        to the clients (before feeding, when `Pipeline.newest` knows it), and leave them
+        for the web page and OSC on the loop. Not while the loop has batches queued (they
+        go first, in order), when the batch carries a status (the loop announces those),
+        or with spnav or opentrack on."""
         with self._lock:
-            # The pose stream the only output (the others are loop-only). Inline, not a
-            # helper: this runs once a batch, where a Python call costs ~1 us with the
-            # caches cold (bench/results/daemon.md).
+            # Inline, not a helper: this runs once a batch, where a Python call costs ~1
+            # us with the caches cold (bench/results/daemon.md).
             if (
                 self._queue
                 or self._wake_pending
                 or self.server is None
-                or self.web is not None
-                or self.osc is not None
                 or self.spnav is not None
                 or self.opentrack is not None
             ):
                 return False
             server = self.server
+            loop_side = self.web is not None or self.osc is not None
+            if loop_side and batch:
+                # A stale device's "data again" goes to the web page too, from the loop.
+                feeder = self.runners.get(batch[0].device_id)
+                if feeder is None or feeder.stats.stale:
+                    return False
             # The newest pose first, when the pipeline knows it without feeding (a drag's
             # plain motion): the batch's older readings, whose poses it supersedes, are
             # fed after it went out (at 8 kHz ~5 a batch, ~5 us each), or, when nothing
@@ -497,6 +507,8 @@ class Daemon:
                     server.publish_pose_now(ahead[0], ahead[1] - 1)
                 except Exception:
                     log.exception("publishing poses failed")
+                if loop_side:
+                    self._hand_to_loop(ahead[0], ahead[1] - 1)
                 # The write woke the client, likely onto this CPU (a socket write is a
                 # "sync" wakeup: the kernel expects the writer to sleep next). Let it
                 # read before the feeding below, not after.
@@ -510,14 +522,19 @@ class Daemon:
                 latest.clear()
             if latest and server is not None:
                 sup = self._superseded
+                fed = [(p, sup.get(t, 0)) for t, p in latest.items()]
                 try:
-                    server.publish_now([(p, sup.get(t, 0)) for t, p in latest.items()])
+                    server.publish_now(fed)
                 except Exception:  # as on the loop: logged, and the device reads on
                     log.exception("publishing poses failed")
+                if loop_side:
+                    for p, n in fed:
+                        self._hand_to_loop(p, n)
             latest.clear()
             self._superseded.clear()
             if self.recorder is not None:
                 self._flush_recording()
+            self.direct_batches += 1
             if self._publish_state() and self._tick_handle is None and not self._tick_asked:
                 # Ticks are timed on the loop: ask it once (a release that starts a spin).
                 self._tick_asked = True
@@ -526,6 +543,44 @@ class Daemon:
                     with contextlib.suppress(RuntimeError):
                         loop.call_soon_threadsafe(self._ask_tick)
             return True
+
+    def _hand_to_loop(self, p: Pose, superseded: int) -> None:
+        """A pose the device thread sent to the stream, for the loop-only outputs (the
+        web page, OSC): each target's newest waits in `_for_loop`, the ones it replaces
+        counted as superseded, and the loop is woken once for all that wait."""
+        box = self._for_loop
+        old = box.get(p.target)
+        if old is not None:
+            superseded += old[1] + 1
+        box[p.target] = (p, superseded)
+        if not self._for_loop_asked:
+            self._for_loop_asked = True
+            loop = self._loop
+            if loop is not None:
+                with contextlib.suppress(RuntimeError):  # the loop closed during shutdown
+                    loop.call_soon_threadsafe(self._send_for_loop)
+
+    def _send_for_loop(self) -> None:
+        """On the loop: the poses the device threads left for the web page and OSC."""
+        with self._lock:
+            self._for_loop_asked = False
+            if self._for_loop:
+                self._catch_up()
+                if self.web is not None:
+                    self.web.flush()
+                if self.osc is not None:
+                    self.osc.flush()
+
+    def _catch_up(self) -> None:
+        """What the device threads left for the loop-only outputs goes to them before
+        anything the loop sends them itself, so they see the stream's order of poses."""
+        web, osc = self.web, self.osc
+        for p, superseded in self._for_loop.values():
+            if web is not None:
+                web.publish(p, superseded=superseded)
+            if osc is not None:
+                osc.publish(p)
+        self._for_loop.clear()
 
     def _ahead_was_right(self, ahead: tuple[Pose, int]) -> bool:
         """Feeding gave the pose sent ahead, and nothing else to send. Otherwise (a bug in
@@ -551,6 +606,8 @@ class Daemon:
 
     def _drain_locked(self) -> None:
         self._wake_pending = False
+        if self._for_loop:
+            self._catch_up()
         q = self._queue
         while q:
             self._process(q.popleft())
@@ -696,6 +753,8 @@ class Daemon:
         superseded.clear()
 
     def _publish(self, p: Pose, *, record: bool = True, superseded: int = 0) -> None:
+        if self._for_loop:
+            self._catch_up()
         if self.server is not None:
             self.server.publish(p, superseded=superseded)
         if self.opentrack is not None:
@@ -961,5 +1020,7 @@ class Daemon:
                 st.stale = True
                 if self.server is not None:
                     self.server.publish_status(dev_id, Status.STALE.value, "no data")
+                if self._for_loop:
+                    self._catch_up()
                 if self.web is not None:
                     self.web.publish_status(dev_id, Status.STALE.value, "no data")
