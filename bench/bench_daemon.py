@@ -338,6 +338,15 @@ def peers() -> list[tuple[str, str, dict[str, Any]]]:
             {"env_extra": {"TRACKBALLD_DIRECT_PATH": "0"}},
         ),
     ]
+    out.append(
+        (
+            # The web page's code is loop-only: its poses wait for the loop, the stream's
+            # clients' do not (docs/architecture.md). No browser connected.
+            "simulated, read-stamped, web page on",
+            "sim",
+            {"daemon_toml": '[outputs.websocket]\nenabled = true\nlisten = "127.0.0.1:0"'},
+        )
+    )
     for us in SWEEP_US:
         if us != _default_coalesce_us():
             label = f"simulated, read-stamped, coalesce_us = {us}"
