@@ -197,6 +197,14 @@ class _Loop:
         self.asked.append(cb)
 
 
+class _OpenTrack:
+    def __init__(self) -> None:
+        self.got: list[int] = []
+
+    def publish(self, p: Pose) -> None:
+        self.got.append(p.seq)
+
+
 def _daemon_with_a_web_page(sock_dir: Path) -> tuple[Daemon, _WebPage, _Loop]:
     d = Daemon(_web_config(str(sock_dir / "s.sock")))
     page, loop = _WebPage(), _Loop()
@@ -210,6 +218,7 @@ def _pose(seq: int, target: int = 1) -> Pose:
 
 def test_poses_left_for_the_loop_go_first_and_latest_wins(sock_dir) -> None:
     d, page, loop = _daemon_with_a_web_page(sock_dir)
+    d.opentrack = track = _OpenTrack()  # type: ignore[assignment]
     with d._lock:
         d._hand_to_loop(_pose(5), 2)
         d._hand_to_loop(_pose(6, target=0), 0)
@@ -217,6 +226,7 @@ def test_poses_left_for_the_loop_go_first_and_latest_wins(sock_dir) -> None:
     assert len(loop.asked) == 1  # one wakeup for all that wait
     d._publish(_pose(9))  # the loop's own pose (a control's): after what waited
     assert page.got == [("pose", 8, 6), ("pose", 6, 0), ("pose", 9, 0)]
+    assert track.got == [8, 6, 9]
     d._send_for_loop()  # the wakeup, late: nothing is sent twice
     assert page.got[3:] == []
     d._hand_to_loop(_pose(10), 0)

@@ -188,10 +188,10 @@ class Daemon:
         self._lock = threading.RLock()
         # Direct path: a device thread computes its batch's poses and writes them to the
         # pose stream's clients itself (PoseServer.publish_now), without waking the loop.
-        # The web page's and OSC's code is loop-only: with one of them on, each target's
-        # newest pose waits for them in `_for_loop` (latest wins, superseded counted)
-        # and the loop is asked once to send them; with spnav or opentrack on (their
-        # state follows every reading), every batch goes through the loop (_push ->
+        # The web page's, OSC's and opentrack's code is loop-only: with one of them on,
+        # each target's newest pose waits for them in `_for_loop` (latest wins,
+        # superseded counted) and the loop is asked once to send them; with spnav on
+        # (it follows every button edge), every batch goes through the loop (_push ->
         # _drain). TRACKBALLD_DIRECT_PATH=0 turns it off (benchmarks compare the two; a
         # way to bisect a problem).
         self.direct = os.environ.get("TRACKBALLD_DIRECT_PATH", "1") != "0"
@@ -461,22 +461,16 @@ class Daemon:
     def _push_direct(self, batch: list[Reading]) -> bool:
         """The drain, in the device thread: feed, record, write each target's newest pose
         to the clients (before feeding, when `Pipeline.newest` knows it), and leave them
-        for the web page and OSC on the loop. Not while the loop has batches queued (they
-        go first, in order), when the batch carries a status (the loop announces those),
-        or with spnav or opentrack on."""
+        for the web page, OSC and opentrack on the loop. Not while the loop has batches
+        queued (they go first, in order), when the batch carries a status (the loop
+        announces those), or with spnav on."""
         with self._lock:
             # Inline, not a helper: this runs once a batch, where a Python call costs ~1
             # us with the caches cold (bench/results/daemon.md).
-            if (
-                self._queue
-                or self._wake_pending
-                or self.server is None
-                or self.spnav is not None
-                or self.opentrack is not None
-            ):
+            if self._queue or self._wake_pending or self.server is None or self.spnav is not None:
                 return False
             server = self.server
-            loop_side = self.web is not None or self.osc is not None
+            loop_side = self.web is not None or self.osc is not None or self.opentrack is not None
             if loop_side and batch:
                 # A stale device's "data again" goes to the web page too, from the loop.
                 feeder = self.runners.get(batch[0].device_id)
@@ -546,8 +540,8 @@ class Daemon:
 
     def _hand_to_loop(self, p: Pose, superseded: int) -> None:
         """A pose the device thread sent to the stream, for the loop-only outputs (the
-        web page, OSC): each target's newest waits in `_for_loop`, the ones it replaces
-        counted as superseded, and the loop is woken once for all that wait."""
+        web page, OSC, opentrack): each target's newest waits in `_for_loop`, the ones it
+        replaces counted as superseded, and the loop is woken once for all that wait."""
         box = self._for_loop
         old = box.get(p.target)
         if old is not None:
@@ -561,7 +555,7 @@ class Daemon:
                     loop.call_soon_threadsafe(self._send_for_loop)
 
     def _send_for_loop(self) -> None:
-        """On the loop: the poses the device threads left for the web page and OSC."""
+        """On the loop: the poses the device threads left for the loop-only outputs."""
         with self._lock:
             self._for_loop_asked = False
             if self._for_loop:
@@ -574,8 +568,10 @@ class Daemon:
     def _catch_up(self) -> None:
         """What the device threads left for the loop-only outputs goes to them before
         anything the loop sends them itself, so they see the stream's order of poses."""
-        web, osc = self.web, self.osc
+        opentrack, web, osc = self.opentrack, self.web, self.osc
         for p, superseded in self._for_loop.values():
+            if opentrack is not None:
+                opentrack.publish(p)
             if web is not None:
                 web.publish(p, superseded=superseded)
             if osc is not None:
