@@ -194,6 +194,22 @@ def sleep_overshoot_us() -> float:
     return float(out.stdout)
 
 
+def _connect(sock: str) -> Any:
+    """A PoseClient on a daemon that is starting: retried for up to 10 s."""
+    from trackballd.stream.client import PoseClient
+
+    c = PoseClient(sock, reconnect=False)
+    deadline = time.monotonic() + 10
+    while True:
+        try:
+            c.connect(timeout=1)
+            return c
+        except Exception:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
+
+
 def daemon_run(
     rate_hz: int,
     duration_s: float,
@@ -203,8 +219,6 @@ def daemon_run(
     env_extra: dict[str, str] | None = None,
     probe: str | None = None,
 ) -> dict[str, Any]:
-    from trackballd.stream.client import PoseClient
-
     with tempfile.TemporaryDirectory() as d:
         sock = os.path.join(d, "tb.sock")
         cfg = os.path.join(d, "c.toml")
@@ -243,16 +257,7 @@ def daemon_run(
             )
         written = 0
         try:
-            c = PoseClient(sock, reconnect=False)
-            deadline = time.monotonic() + 10
-            while True:
-                try:
-                    c.connect(timeout=1)
-                    break
-                except Exception:
-                    if time.monotonic() > deadline:
-                        raise
-                    time.sleep(0.05)
+            c = _connect(sock)
             if tty is not None:
                 assert tty.stdin is not None
                 tty.stdin.write("go\n")
@@ -558,7 +563,6 @@ def _sched_cpu_ns(pid: int) -> int:
 def _stopped_daemon(rate_hz: int, daemon_toml: str, d: str) -> Any:
     """A daemon on the read-stamped simulator with a connected client, SIGSTOPped: the
     caller SIGCONTs it for each slice it measures."""
-    from trackballd.stream.client import PoseClient
 
     tag = str(abs(hash(daemon_toml)))
     sock, cfg, script = (os.path.join(d, f"{tag}.{x}") for x in ("sock", "toml", "gesture"))
@@ -575,16 +579,7 @@ def _stopped_daemon(rate_hz: int, daemon_toml: str, d: str) -> Any:
             stderr=log_file,
         )
     try:
-        c = PoseClient(sock, reconnect=False)
-        deadline = time.monotonic() + 10
-        while True:
-            try:
-                c.connect(timeout=1)
-                break
-            except Exception:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.05)
+        c = _connect(sock)
         # Stopped on purpose between slices: no heartbeat is missed (the client's check
         # would end the connection after 3 s of silence).
         c._hb_timeout = None

@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import tempfile
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -46,11 +47,19 @@ def _run_blocking_the_loop(d: Daemon, sock: str, n: int) -> list[int]:
             release.set()
             done.set()
 
+    _run_with(d, client, done)
+    return seqs
+
+
+def _run_with(d: Daemon, body: Callable[[], None], done: threading.Event) -> None:
+    """Run the daemon; once it serves, run `body` in a thread until it sets `done`."""
+
     async def main() -> None:
         task = asyncio.create_task(d.run())
-        while d.server is None or not d.runners:
+        web_on = d.config.outputs.websocket.enabled
+        while d.server is None or not d.runners or (web_on and d.web is None):
             await asyncio.sleep(0.01)
-        th = threading.Thread(target=client)
+        th = threading.Thread(target=body)
         th.start()
         await asyncio.to_thread(done.wait, 60)
         d.stop()
@@ -58,7 +67,6 @@ def _run_blocking_the_loop(d: Daemon, sock: str, n: int) -> list[int]:
         th.join(10)
 
     asyncio.run(main())
-    return seqs
 
 
 @pytest.fixture
@@ -115,7 +123,7 @@ def test_with_the_web_page_on_poses_still_reach_a_client_while_the_loop_is_held(
 def test_the_web_page_gets_the_streams_poses_in_its_order_across_controls(sock_dir) -> None:
     """Poses the device thread leaves for the loop reach the web page before any the loop
     makes itself (a reset from a client, between batches), so the web page sees one order:
-    the stream's, latest winning; each of its poses is the stream's pose of that seq."""
+    the stream's, latest winning; its poses are the stream's poses of those seqs."""
     import json
 
     from websockets.sync.client import connect
@@ -156,24 +164,17 @@ def test_the_web_page_gets_the_streams_poses_in_its_order_across_controls(sock_d
         finally:
             done.set()
 
-    async def main() -> None:
-        task = asyncio.create_task(d.run())
-        while d.server is None or d.web is None or not d.runners:
-            await asyncio.sleep(0.01)
-        th = threading.Thread(target=clients)
-        th.start()
-        await asyncio.to_thread(done.wait, 60)
-        d.stop()
-        await task
-        th.join(10)
-
-    asyncio.run(main())
+    _run_with(d, clients, done)
     assert len(web) == 400
     seqs = [s for s, _ in web]
     assert seqs == sorted(set(seqs))
     assert d.direct_batches > 1000  # the device thread wrote them, not the loop
-    for s, values in web:
-        assert stream.get(s) == values, s
+    # Latest wins on either side: a pose one of them got may have been replaced before
+    # it reached the other (a reset's, by the next batch's); the ones both got agree.
+    both = [(s, v) for s, v in web if s in stream]
+    assert len(both) >= 0.9 * len(web)
+    for s, values in both:
+        assert stream[s] == values, s
 
 
 class _WebPage:
