@@ -255,3 +255,36 @@ def test_more_rows_than_readings_grow_the_output():
     got = Pipeline(cfg).feed_batch(batch)
     assert len(got) == 3 * n // 2
     assert_agree(ref, got)
+
+
+# ----- the output's memory --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("nbytes", [0, 100, (1 << 20) - 8, 1 << 20, (3 << 20) + 17, 5 << 21])
+def test_prefaulted_buffers_are_fresh_zeroed_and_writable(nbytes):
+    from trackballd.controller.batch import _prefaulted
+
+    buf = _prefaulted(nbytes)
+    assert buf.dtype == np.uint8 and buf.shape == (nbytes,) and buf.flags.writeable
+    if nbytes >= 1 << 20:
+        assert not buf.any()  # fresh anonymous pages (np.empty below 1 MiB may hold old bytes)
+    buf[:] = 7
+    assert int(buf.sum()) == 7 * nbytes
+
+
+def test_large_buffers_start_on_a_huge_page():
+    # the 2 MiB-aligned part of the mapping is the one asked to be huge pages: a buffer
+    # that started anywhere else would straddle them (and half its pages be small ones)
+    import mmap
+
+    from trackballd.controller.batch import _HUGE, _huge_pages
+
+    if not hasattr(mmap, "MADV_HUGEPAGE"):
+        pytest.skip("no transparent huge pages here")
+    buf = _huge_pages(3 * _HUGE + 4096)
+    if buf is None:
+        pytest.skip("the kernel has no MADV_POPULATE_WRITE")
+    assert buf.ctypes.data % _HUGE == 0
+    assert len(buf) == 3 * _HUGE + 4096 and not buf.any()
+    buf[-1] = 1  # the tail (small pages) is inside the mapping
+    assert buf[-1] == 1

@@ -284,22 +284,59 @@ def prefix_products(
     )
 
 
+_HUGE = 1 << 21  # a transparent huge page (x86-64; arm64 with 4 KiB pages)
+_MADV_POPULATE_WRITE = 23  # Linux 5.14 (not in Python 3.11's mmap module)
+
+
 def _prefaulted(nbytes: int) -> NDArray[np.uint8]:
-    """A byte buffer whose pages are mapped up front (MAP_POPULATE, on Linux).
+    """A byte buffer whose pages are mapped up front.
 
     Outputs are ~80 bytes per reading; a page fault per 4 KiB costs ~9 us on
     the VMs this runs on (0.55 s for an hour of 1 kHz input, measured), and one
-    populating mmap call maps them ten times faster.
+    populating mmap call (MAP_POPULATE) maps them ten times faster. Huge pages
+    (`_huge_pages`) map them 2-4x faster again: the kernel's cost is per page.
     """
-    flags = getattr(mmap, "MAP_POPULATE", 0)
-    if nbytes >= 1 << 20 and flags:
-        try:
-            mm = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | flags)
-        except (OSError, ValueError):
-            pass
-        else:
-            return np.frombuffer(mm, dtype=np.uint8)
+    if nbytes >= 1 << 20:
+        buf = _huge_pages(nbytes)
+        if buf is not None:
+            return buf
+        flags = getattr(mmap, "MAP_POPULATE", 0)
+        if flags:
+            try:
+                mm = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | flags)
+            except (OSError, ValueError):
+                pass
+            else:
+                return np.frombuffer(mm, dtype=np.uint8)
     return np.empty(nbytes, np.uint8)
+
+
+def _huge_pages(nbytes: int) -> NDArray[np.uint8] | None:
+    """`nbytes` of anonymous memory, mapped up front in transparent huge pages where the
+    kernel has them (`transparent_hugepage/enabled` "madvise" or "always"), else in
+    pages of 4 KiB: an hour's 144 MB of poses in ~70 faults of 2 MiB instead of ~35 k
+    of 4 KiB (MAP_POPULATE: 56-78 ms; this: 13-27 ms, same VM, same minute). The
+    mapping is one huge page longer than asked, so its 2 MiB-aligned part can hold
+    them; only whole huge pages are asked for (a partial one would be filled anyway:
+    up to 2 MB more a batch, resident) and the rest, the tail, in small pages.
+    None where the kernel cannot (no MADV_POPULATE_WRITE before Linux 5.14)."""
+    hp = getattr(mmap, "MADV_HUGEPAGE", None)
+    if hp is None:
+        return None
+    try:
+        mm = mmap.mmap(-1, nbytes + _HUGE, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    except (OSError, ValueError):
+        return None
+    buf = np.frombuffer(mm, dtype=np.uint8)
+    off = -buf.ctypes.data % _HUGE
+    whole = nbytes // _HUGE * _HUGE
+    try:
+        if whole:
+            mm.madvise(hp, off, whole)
+        mm.madvise(_MADV_POPULATE_WRITE, off, -(-nbytes // mmap.PAGESIZE) * mmap.PAGESIZE)
+    except OSError:
+        return None
+    return buf[off : off + nbytes]
 
 
 class _Out:
