@@ -100,3 +100,46 @@ def test_a_failed_write_leaves_no_partial_file(tmp_path, monkeypatch) -> None:
     with pytest.raises(OSError, match="No space"):
         write_npz(out, _members(np.random.default_rng(5)))
     assert not out.exists()
+
+
+def test_blocks_are_reserved_for_a_big_file_and_the_size_is_what_was_written(tmp_path) -> None:
+    # fallocate keeps the size: the file is exactly the zip written, its blocks allocated
+    rng = np.random.default_rng(6)
+    m = {"q": [rng.normal(size=(40_000, 4)), rng.normal(size=(30_000, 4))], "devices": [
+        np.array(["a"], dtype=str)]}  # fmt: skip
+    out = tmp_path / "big.npz"
+    write_npz(out, m)
+    _check(out, m)
+    st = os.stat(out)
+    ref = tmp_path / "ref.npz"
+    np.savez(ref, q=np.concatenate(m["q"]), devices=m["devices"][0])
+    assert st.st_size == os.stat(ref).st_size
+    # the blocks reserved are the members' (no more: the estimate is their exact size)
+    assert st.st_size <= st.st_blocks * 512 < st.st_size + (16 << 10)
+
+
+@pytest.mark.skipif(os.uname().sysname != "Linux", reason="fallocate(2) is Linux's")
+def test_reserve_allocates_blocks_and_keeps_the_size(tmp_path) -> None:
+    path = tmp_path / "r.bin"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT)
+    try:
+        npzfile._reserve(fd, 4 << 20)
+        st = os.fstat(fd)
+    finally:
+        os.close(fd)
+    assert st.st_size == 0 and st.st_blocks * 512 >= 4 << 20
+
+
+def test_reserving_is_best_effort(tmp_path) -> None:
+    # a device (and anything else fallocate refuses) is written as before
+    fd = os.open(os.devnull, os.O_WRONLY)
+    try:
+        npzfile._reserve(fd, 8 << 20)
+    finally:
+        os.close(fd)
+    r, w = os.pipe()
+    try:
+        npzfile._reserve(w, 8 << 20)  # a pipe: ESPIPE
+    finally:
+        os.close(r)
+        os.close(w)

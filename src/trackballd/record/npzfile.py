@@ -13,7 +13,9 @@ Where the time of an hour's 158 MB went, and what this does about it (2-core ext
   again it starts the new blocks' writeback at once (`auto_da_alloc`, 0.03-0.08 s).
   Only a regular file with one link is replaced so (a symlink's target, a hard-linked
   file or a device is written in place, as `open(path, "wb")` would).
-- The bytes go to the kernel with `os.write`, a member's pieces one call each.
+- The bytes go to the kernel with `os.write`, a member's pieces one call each, into
+  blocks allocated up front (`_reserve`: ext4 otherwise reserves its delayed allocation
+  page by page as they are written; the hour's 158 MB in 33 ms against 46, median of 8).
 
 The zip format: PKWARE's APPNOTE.TXT (4.3.7 local header, 4.3.12 central directory,
 4.3.14-16 zip64 end records, 4.5.3 the zip64 extra field), as CPython's zipfile writes it.
@@ -22,10 +24,12 @@ The zip format: PKWARE's APPNOTE.TXT (4.3.7 local header, 4.3.12 central directo
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import io
 import os
 import stat
 import struct
+import sys
 import threading
 import time
 import zlib
@@ -55,6 +59,29 @@ def _replace_fresh(path: str | os.PathLike[str]) -> None:
     if stat.S_ISREG(st.st_mode) and st.st_nlink == 1:
         with contextlib.suppress(OSError):  # then it is truncated, as before
             os.unlink(path)
+
+
+_FALLOC_FL_KEEP_SIZE = 1  # linux/falloc.h: blocks past the end, the size unchanged
+_fallocate: list[Any] = []  # libc's fallocate(2), once looked up (or None)
+
+
+def _reserve(fd: int, nbytes: int) -> None:
+    """Allocate the file's first `nbytes` of blocks (Linux fallocate(2), keeping its size:
+    what is not written stays out of it). Best effort: libc's `fallocate` does not fall
+    back to writing zeros as `posix_fallocate` does, and anything it refuses (a file
+    system or a device without it, no space: the writes then say so) is left to them."""
+    if nbytes < 1 << 20 or not sys.platform.startswith("linux"):
+        return
+    if not _fallocate:
+        fn: Any = None
+        with contextlib.suppress(OSError, AttributeError):
+            fn = ctypes.CDLL(None).fallocate
+            fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int64, ctypes.c_int64]
+            fn.restype = ctypes.c_int
+        _fallocate.append(fn)
+    fn = _fallocate[0]
+    if fn is not None:
+        fn(fd, _FALLOC_FL_KEEP_SIZE, 0, nbytes)
 
 
 def _write_all(fd: int, data: Any) -> None:
@@ -105,6 +132,8 @@ def write_npz(path: str | os.PathLike[str], members: dict[str, list[NDArray[Any]
     _replace_fresh(path)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_CLOEXEC", 0), 0o666)
     try:
+        _reserve(fd, sum(50 + len(n) + 4 + len(h) + sum(p.nbytes for p in d)
+                         for n, h, d in zip(names, heads, datas, strict=True)))  # fmt: skip
         central: list[bytes] = []
         pos = 0
         for k, name in enumerate(names):
