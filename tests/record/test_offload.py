@@ -41,6 +41,7 @@ CONFIGS = {
         mapping=MappingConfig(mode="trackball"), sphere_mapping="hyperbolic"
     ),
     "the eye": PipelineConfig(target=EYE_TARGET),
+    "swapped axes, gain 2.5": PipelineConfig(mapping=MappingConfig(swap_xy=True, gain=2.5)),
 }
 
 
