@@ -501,12 +501,12 @@ class Daemon:
                     server.publish_pose_now(ahead[0], ahead[1] - 1)
                 except Exception:
                     log.exception("publishing poses failed")
-                if loop_side:
-                    self._hand_to_loop(ahead[0], ahead[1] - 1)
                 # The write woke the client, likely onto this CPU (a socket write is a
                 # "sync" wakeup: the kernel expects the writer to sleep next). Let it
                 # read before the feeding below, not after.
                 _yield()
+                if loop_side:  # (after the client: this wakes the loop thread)
+                    self._hand_to_loop(ahead[0], ahead[1] - 1)
             if advanced:
                 self._count(batch)  # fed already: what _process counts of a batch
             else:
