@@ -392,7 +392,8 @@ def run() -> str:
                 ]
             )
     again = repeats()
-    pool = pooled(1000, (_default_coalesce_us(),)) + pooled(8000, SWEEP_US)
+    windows = tuple(sorted({*SWEEP_US, _default_coalesce_us()}))
+    pool = pooled(1000, (_default_coalesce_us(),)) + pooled(8000, windows)
     with tempfile.TemporaryDirectory() as d:
         stages = [row for rate in (1000, 8000) for row in breakdown(rate, DURATION_S, d)]
     return (

@@ -133,10 +133,11 @@ class DaemonSection(_Model):
     record_overwrite: bool = False
     stale_after_ms: Annotated[int, Field(ge=1, le=3_600_000)] = 1000
     # Readings closer together than this are handed to the pipeline in one batch
-    # (0 = every read at once): bounds the reader's wakeups for 8 kHz devices. 500: the
-    # smallest window that kept the daemon's CPU at 8 kHz within the bare relay's
-    # (bench/results/daemon.md, docs/config.md).
-    coalesce_us: Annotated[int, Field(ge=0, le=100_000)] = 500
+    # (0 = every read at once): bounds the reader's wakeups for 8 kHz devices. 375: the
+    # window that keeps both the daemon's latency and its CPU at 8 kHz within issue 18's
+    # ratios to a bare relay with a margin, quiet VM or busy (250 nears the relay's CPU,
+    # 500 its 1.5x latency; bench/results/daemon.md, docs/config.md).
+    coalesce_us: Annotated[int, Field(ge=0, le=100_000)] = 375
 
 
 # ----- [[devices]] -------------------------------------------------------------
