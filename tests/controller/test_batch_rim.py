@@ -2,7 +2,8 @@
 `Pipeline._commit_free` it stands in for, `Pipeline._rim_walk` against the formula it
 was cut out of, and whole free drags through `feed_batch` against `feed`, including rim
 points exactly on the rim, readings that cross the rim several times, hyperbolic
-mapping, trackball mode, the eye as the target and long chains of crossings."""
+mapping, trackball mode, the eye as the target and long chains of crossings; each test
+twice, with the loops in C (controller/_native.c) and in Python."""
 
 from __future__ import annotations
 
@@ -21,12 +22,28 @@ from trackballd.controller import (
     PipelineConfig,
     PoseBatch,
     RelativeBatch,
+    batch,
 )
 from trackballd.controller.batch import commit_chain
 from trackballd.devices.readings import RelativeMotion
 from trackballd.geometry import Quat, RigTForm
 
 DEV = "tb"
+
+
+@pytest.fixture(scope="module", autouse=True, params=["native", "python"])
+def loops(request):
+    """The batch path's sequential loops in C, then in Python (module-scoped: hypothesis
+    runs each example under it)."""
+    nat = batch._load_native() if request.param == "native" else None
+    if request.param == "native" and nat is None:
+        pytest.skip("controller/_native.c is not built (no C compiler or Python.h)")
+    saved = batch._native
+    batch._native = nat
+    yield request.param
+    batch._native = saved
+
+
 R = 120.0  # the default sphere: 0.25 * min(640, 480) pixels
 
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import mmap
+import os
 from bisect import bisect_left
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -58,6 +59,23 @@ if TYPE_CHECKING:
 
 I64 = NDArray[np.int64]
 F64 = NDArray[np.float64]
+
+
+def _load_native() -> Any:
+    """controller/_native.c, the two sequential loops below (`_walk`, `commit_chain`) in
+    C, when it was built and is this source's version; None runs them in Python (the
+    same poses, to the bit, ~0.2 s more an hour of replay). TRACKBALLD_NATIVE=0 forces
+    Python (benchmarks compare the two)."""
+    if os.environ.get("TRACKBALLD_NATIVE", "1") == "0":
+        return None
+    try:
+        from . import _native
+    except ImportError:
+        return None
+    return _native if getattr(_native, "VERSION", None) == 1 else None
+
+
+_native: Any = _load_native()
 _new = tuple.__new__
 _CHUNK = 16384  # elementwise work is done in chunks that stay in cache
 _BLOCK = 4  # block length of the prefix product (short blocks: fewer Python-level steps)
@@ -693,11 +711,16 @@ def commit_chain(d: _Drag, rims: Sequence[float]) -> list[float]:
     whose frame turns with b, 13: b and then d.m9), and leaves d.b and d.m9 as the last
     commit leaves them. The manipulator's pose is the caller's."""
     assert d.pv is None  # turning about a pivot moves the origin: only feed does that
-    sqrt = math.sqrt
     hyper = d.hyper
     radius = d.radius
     trackball = d.mode == "trackball"
     eye = d.target == EYE_TARGET
+    nat = _native
+    if nat is not None:
+        out, b, d.m9 = nat.commit(rims, d.b, d.m9, radius, hyper, trackball, eye)
+        d.b = _new(Quat, b)
+        return out
+    sqrt = math.sqrt
     m = d.m9
     m0, m1, _, m3, m4, _, m6, m7, _ = m  # (locals: the frame only turns for the eye)
     bw, bx, by, bz = d.b
@@ -769,15 +792,75 @@ def _crossings(
     bx = cxs[i0] - dev.nx  # the anchor's counts
     by = cys[i0] - dev.ny
     segs: list[float] = [bx, by, ux, uy, 0, 0]
-    put = segs.extend
     rims: list[float] = []
+    omx = ux + sx * dev.nx  # the cursor at i0
+    omy = uy + sy * dev.ny
+    nat = _native
+    walk = _walk if nat is None else nat.walk
+    ux, uy, bx, by = walk(
+        lens,
+        cxs,
+        cys,
+        i0,
+        i1,
+        sx,
+        sy,
+        r2,
+        rad,
+        ux,
+        uy,
+        bx,
+        by,
+        omx,
+        omy,
+        dev.ox,
+        dev.oy,
+        segs,
+        rims,
+    )
+    # the scalar state after the span, exactly as feed leaves it
+    nx = cxs[i1] - bx
+    ny = cys[i1] - by
+    if rims:
+        dev.ux, dev.uy = ux, uy
+    dev.nx, dev.ny = nx, ny
+    dev.ox = ux + sx * nx
+    dev.oy = uy + sy * ny
+    return segs, rims
+
+
+def _walk(
+    lens: memoryview,
+    cxs: memoryview,
+    cys: memoryview,
+    i0: int,
+    i1: int,
+    sx: float,
+    sy: float,
+    r2: float,
+    rad: float,
+    ux: float,
+    uy: float,
+    bx: int,
+    by: int,
+    omx: float,
+    omy: float,
+    ox0: float,
+    oy0: float,
+    segs: list[float],
+    rims: list[float],
+) -> tuple[float, float, int, int]:
+    """`_crossings`' loop: from the anchor (counts bx, by; offset ux, uy) and the cursor
+    (omx, omy) at position i0 (ox0, oy0: the device's cursor there, as feed has it),
+    appends each re-anchoring's segment to `segs` and its rim points to `rims`, and
+    returns the last anchor's (ux, uy, bx, by). controller/_native.c's `walk` is this
+    loop in C, to the bit; this one runs without a compiler and is its oracle."""
+    put = segs.extend
     rim = rims.append
     sqrt = math.sqrt
     bisect = bisect_left
     end = i1 + 1  # positions i0..i1 of the chunk: after 0..i1-i0 of the span's readings
     pos = i0
-    omx = ux + sx * dev.nx  # the cursor at pos
-    omy = uy + sy * dev.ny
     while True:
         # (bounded first: the next crossing is nearly always within a few dozen readings)
         x = lens[pos] + (rad - sqrt(omx * omx + omy * omy))
@@ -804,8 +887,8 @@ def _crossings(
             px = ux + sx * (cxs[j] - bx)
             py = uy + sy * (cys[j] - by)
         else:
-            px = dev.ox
-            py = dev.oy
+            px = ox0
+            py = oy0
         # Pipeline._rim_walk (feed's `_reanchor` runs it), its operations in its order,
         # here without the call (the batch path's most frequent step on a fast spin;
         # tests/controller/test_batch_rim.py holds the two to the bit)
@@ -843,15 +926,7 @@ def _crossings(
         pos = k
         omx = ux
         omy = uy
-    # the scalar state after the span, exactly as feed leaves it
-    nx = cxs[i1] - bx
-    ny = cys[i1] - by
-    if rims:
-        dev.ux, dev.uy = ux, uy
-    dev.nx, dev.ny = nx, ny
-    dev.ox = ux + sx * nx
-    dev.oy = uy + sy * ny
-    return segs, rims
+    return ux, uy, bx, by
 
 
 def _rotate_span(pl: Pipeline, dev: _Dev, d: _Drag, run: _Run, i0: int, i1: int, out: _Out) -> None:

@@ -1,0 +1,451 @@
+/* The batch path's two sequential loops, in C: `walk` (the crossing search and the rim
+ * walk of batch._crossings) and `commit` (batch.commit_chain). Each is the Python loop
+ * it stands in for, operation for operation in the same order, on IEEE doubles, so the
+ * poses stay bit for bit what `Pipeline.feed` gives: no fused multiply-add (setup.py
+ * builds this with -ffp-contract=off), no reassociation, sqrt correctly rounded as
+ * math.sqrt is, and a ZeroDivisionError wherever Python's float division would raise
+ * one. The Python loops stay in batch.py as the fallback (no compiler, or
+ * TRACKBALLD_NATIVE=0) and as these functions' test oracle
+ * (tests/controller/test_native.py).
+ *
+ * Why C at all: each crossing re-anchors from the last one's remainder and each commit
+ * normalises the product of the one before, so neither loop vectorises without changing
+ * the rounding; in Python they were ~2.7 us a crossing, ~0.23 s of an hour's replay. */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#define NATIVE_VERSION 1
+
+static int
+get_buf(PyObject *obj, Py_buffer *view, char kind, const char *name)
+{
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return -1;
+    const char *f = view->format ? view->format : "B";
+    if (*f == '@' || *f == '=' || *f == '<')
+        f++;
+    int ok = view->itemsize == 8 && f[1] == '\0' &&
+             (kind == 'd' ? f[0] == 'd' : (f[0] == 'l' || f[0] == 'q'));
+    if (!ok) {
+        PyErr_Format(PyExc_TypeError, "%s: a contiguous buffer of %s expected", name,
+                     kind == 'd' ? "float64" : "int64");
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+static int
+div_zero(void)
+{
+    PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
+    return -1;
+}
+
+/* bisect.bisect_left(a, x, lo, hi), its comparisons to the letter (nan included) */
+static Py_ssize_t
+bisect_left(const double *a, double x, Py_ssize_t lo, Py_ssize_t hi)
+{
+    while (lo < hi) {
+        Py_ssize_t mid = (Py_ssize_t)(((size_t)lo + (size_t)hi) / 2);
+        if (a[mid] < x)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+static int
+append_float(PyObject *list, double v)
+{
+    PyObject *o = PyFloat_FromDouble(v);
+    if (o == NULL)
+        return -1;
+    int r = PyList_Append(list, o);
+    Py_DECREF(o);
+    return r;
+}
+
+static int
+append_int(PyObject *list, long long v)
+{
+    PyObject *o = PyLong_FromLongLong(v);
+    if (o == NULL)
+        return -1;
+    int r = PyList_Append(list, o);
+    Py_DECREF(o);
+    return r;
+}
+
+static int
+arg_double(PyObject *o, double *out)
+{
+    *out = PyFloat_AsDouble(o);
+    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
+}
+
+static int
+arg_ssize(PyObject *o, Py_ssize_t *out)
+{
+    *out = PyNumber_AsSsize_t(o, PyExc_OverflowError);
+    return (*out == -1 && PyErr_Occurred()) ? -1 : 0;
+}
+
+static int
+arg_ll(PyObject *o, long long *out)
+{
+    *out = PyLong_AsLongLong(o);
+    return (*out == -1 && PyErr_Occurred()) ? -1 : 0;
+}
+
+/* The loop of batch._walk: see there for the arguments and what it appends. */
+static PyObject *
+native_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 19) {
+        PyErr_Format(PyExc_TypeError, "walk() takes 19 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    Py_ssize_t i0, i1;
+    double sx, sy, r2, rad, ux, uy, omx, omy, ox0, oy0;
+    long long bx, by;
+    PyObject *segs = args[17], *rims = args[18];
+    if (arg_ssize(args[3], &i0) || arg_ssize(args[4], &i1) || arg_double(args[5], &sx) ||
+        arg_double(args[6], &sy) || arg_double(args[7], &r2) || arg_double(args[8], &rad) ||
+        arg_double(args[9], &ux) || arg_double(args[10], &uy) || arg_ll(args[11], &bx) ||
+        arg_ll(args[12], &by) || arg_double(args[13], &omx) || arg_double(args[14], &omy) ||
+        arg_double(args[15], &ox0) || arg_double(args[16], &oy0))
+        return NULL;
+    if (!PyList_Check(segs) || !PyList_Check(rims)) {
+        PyErr_SetString(PyExc_TypeError, "walk(): segs and rims must be lists");
+        return NULL;
+    }
+    Py_buffer bl, bcx, bcy;
+    if (get_buf(args[0], &bl, 'd', "lens") < 0)
+        return NULL;
+    if (get_buf(args[1], &bcx, 'q', "cx") < 0) {
+        PyBuffer_Release(&bl);
+        return NULL;
+    }
+    if (get_buf(args[2], &bcy, 'q', "cy") < 0) {
+        PyBuffer_Release(&bl);
+        PyBuffer_Release(&bcx);
+        return NULL;
+    }
+    PyObject *result = NULL;
+    Py_ssize_t n = bl.len / 8;
+    if (i0 < 0 || i1 < i0 || i1 >= n || bcx.len / 8 < n || bcy.len / 8 < n) {
+        PyErr_SetString(PyExc_IndexError, "walk(): positions out of range");
+        goto done;
+    }
+    const double *lens = (const double *)bl.buf;
+    const int64_t *cxs = (const int64_t *)bcx.buf;
+    const int64_t *cys = (const int64_t *)bcy.buf;
+    Py_ssize_t nrims = PyList_GET_SIZE(rims);
+    Py_ssize_t end = i1 + 1, pos = i0;
+    for (;;) {
+        double x = lens[pos] + (rad - sqrt(omx * omx + omy * omy));
+        Py_ssize_t hi = pos + 64, k;
+        if (hi < end) {
+            k = bisect_left(lens, x, pos + 1, hi);
+            if (k == hi)
+                k = bisect_left(lens, x, hi, end);
+        }
+        else {
+            k = bisect_left(lens, x, pos + 1, end);
+        }
+        if (k == end)
+            break;
+        long long bx_ = cxs[k], by_ = cys[k];
+        double ox = ux + sx * (double)(bx_ - bx);
+        double oy = uy + sy * (double)(by_ - by);
+        if (ox * ox + oy * oy <= r2) {
+            pos = k;
+            omx = ox;
+            omy = oy;
+            continue;
+        }
+        Py_ssize_t j = k - 1;
+        double px, py;
+        if (j != i0) {
+            px = ux + sx * (double)(cxs[j] - bx);
+            py = uy + sy * (double)(cys[j] - by);
+        }
+        else {
+            px = ox0;
+            py = oy0;
+        }
+        for (;;) { /* Pipeline._rim_walk */
+            double ddx = ox - px;
+            double ddy = oy - py;
+            double a = ddx * ddx + ddy * ddy;
+            double b = 2.0 * (px * ddx + py * ddy);
+            double c = px * px + py * py - r2;
+            double disc = b * b - 4.0 * a * c;
+            double sq = sqrt(disc < 0.0 ? 0.0 : disc);
+            double s;
+            if (b >= 0.0) {
+                double q = -0.5 * (b + sq);
+                s = q != 0.0 ? c / q : 0.0;
+            }
+            else {
+                if (a == 0.0) {
+                    div_zero();
+                    goto done;
+                }
+                s = 0.5 * (sq - b) / a;
+            }
+            if (s < 0.0)
+                s = 0.0;
+            else if (s > 1.0)
+                s = 1.0;
+            double rx = px + s * ddx;
+            double ry = py + s * ddy;
+            if (append_float(rims, rx) < 0 || append_float(rims, ry) < 0)
+                goto done;
+            nrims++;
+            ox -= rx;
+            oy -= ry;
+            if (ox * ox + oy * oy <= r2)
+                break;
+            px = py = 0.0;
+        }
+        ux = ox;
+        uy = oy;
+        bx = bx_;
+        by = by_;
+        if (append_int(segs, bx) < 0 || append_int(segs, by) < 0 ||
+            append_float(segs, ux) < 0 || append_float(segs, uy) < 0 ||
+            append_int(segs, (long long)(j - i0)) < 0 || append_int(segs, (long long)nrims) < 0)
+            goto done;
+        pos = k;
+        omx = ux;
+        omy = uy;
+    }
+    result = Py_BuildValue("(ddLL)", ux, uy, bx, by);
+done:
+    PyBuffer_Release(&bl);
+    PyBuffer_Release(&bcx);
+    PyBuffer_Release(&bcy);
+    return result;
+}
+
+static int
+floats_of(PyObject *seq, double *out, Py_ssize_t n, const char *name)
+{
+    PyObject *fast = PySequence_Fast(seq, name);
+    if (fast == NULL)
+        return -1;
+    if (PySequence_Fast_GET_SIZE(fast) != n) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd numbers expected", name, n);
+        Py_DECREF(fast);
+        return -1;
+    }
+    PyObject **items = PySequence_Fast_ITEMS(fast);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(items[i]);
+        if (out[i] == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(fast);
+            return -1;
+        }
+    }
+    Py_DECREF(fast);
+    return 0;
+}
+
+static PyObject *
+tuple_of(const double *v, Py_ssize_t n)
+{
+    PyObject *t = PyTuple_New(n);
+    if (t == NULL)
+        return NULL;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *o = PyFloat_FromDouble(v[i]);
+        if (o == NULL) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, i, o);
+    }
+    return t;
+}
+
+/* The loop of batch.commit_chain: commit(rims, b, m9, radius, hyper, trackball, eye)
+ * -> (bs, b, m9); see there. */
+static PyObject *
+native_commit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 7) {
+        PyErr_Format(PyExc_TypeError, "commit() takes 7 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    double bq[4], m[9], radius;
+    if (floats_of(args[1], bq, 4, "b") < 0 || floats_of(args[2], m, 9, "m9") < 0 ||
+        arg_double(args[3], &radius) < 0)
+        return NULL;
+    int hyper = PyObject_IsTrue(args[4]), trackball = PyObject_IsTrue(args[5]),
+        eye = PyObject_IsTrue(args[6]);
+    if (hyper < 0 || trackball < 0 || eye < 0)
+        return NULL;
+    PyObject *rims = PySequence_Fast(args[0], "rims must be a sequence");
+    if (rims == NULL)
+        return NULL;
+    Py_ssize_t nr = PySequence_Fast_GET_SIZE(rims);
+    if (nr % 2) {
+        PyErr_SetString(PyExc_ValueError, "rims: an even count of numbers expected");
+        Py_DECREF(rims);
+        return NULL;
+    }
+    PyObject **items = PySequence_Fast_ITEMS(rims);
+    Py_ssize_t per = eye ? 13 : 4;
+    PyObject *bs = PyList_New((nr / 2) * per);
+    if (bs == NULL) {
+        Py_DECREF(rims);
+        return NULL;
+    }
+    double m0 = m[0], m1 = m[1], m3 = m[3], m4 = m[4], m6 = m[6], m7 = m[7];
+    double bw = bq[0], bx = bq[1], by = bq[2], bz = bq[3];
+    double r2 = radius * radius;
+    Py_ssize_t w = 0;
+    for (Py_ssize_t i = 0; i < nr; i += 2) {
+        double rx = PyFloat_AsDouble(items[i]), ry = PyFloat_AsDouble(items[i + 1]);
+        if ((rx == -1.0 || ry == -1.0) && PyErr_Occurred())
+            goto fail;
+        double vx, vy, vz;
+        if (hyper) { /* sphere.sphere_point(rx, ry, radius, True) */
+            double rho2 = rx * rx + ry * ry;
+            double z = rho2 <= 0.5 * r2 ? sqrt(r2 - rho2) : 0.5 * r2 / sqrt(rho2);
+            if (!(rho2 <= 0.5 * r2) && sqrt(rho2) == 0.0) {
+                div_zero();
+                goto fail;
+            }
+            double n = sqrt(rho2 + z * z);
+            if (n == 0.0) {
+                div_zero();
+                goto fail;
+            }
+            vx = rx / n;
+            vy = ry / n;
+            vz = z / n;
+        }
+        else {
+            double d = sqrt(rx * rx + ry * ry);
+            if (d == 0.0) {
+                div_zero();
+                goto fail;
+            }
+            double rr = 1.0 / d;
+            vx = rx * rr;
+            vy = ry * rr;
+            vz = 0.0;
+        }
+        double mw, mx, my;
+        if (trackball) {
+            double hz = vz + 1.0;
+            double d = sqrt(vx * vx + vy * vy + hz * hz);
+            if (d == 0.0) {
+                div_zero();
+                goto fail;
+            }
+            double n = 1.0 / d;
+            mw = hz * n;
+            mx = -vy * n;
+            my = vx * n;
+        }
+        else {
+            mw = vz;
+            mx = -vy;
+            my = vx;
+        }
+        double wx = m0 * mx + m1 * my;
+        double wy = m3 * mx + m4 * my;
+        double wz = m6 * mx + m7 * my;
+        double qw = mw * bw - wx * bx - wy * by - wz * bz;
+        double qx = mw * bx + bw * wx + wy * bz - wz * by;
+        double qy = mw * by + bw * wy + wz * bx - wx * bz;
+        double qz = mw * bz + bw * wz + wx * by - wy * bx;
+        double d = sqrt(qw * qw + qx * qx + qy * qy + qz * qz);
+        if (d == 0.0) {
+            div_zero();
+            goto fail;
+        }
+        double n = 1.0 / d;
+        bw = qw * n;
+        bx = qx * n;
+        by = qy * n;
+        bz = qz * n;
+        double row[13] = {bw, bx, by, bz};
+        if (eye) { /* manipulator._matrix((bw, bx, by, bz), -1.0) */
+            double s = -1.0;
+            m[0] = s * (1.0 - 2.0 * (by * by + bz * bz));
+            m[1] = s * (2.0 * (bx * by - bw * bz));
+            m[2] = s * (2.0 * (bx * bz + bw * by));
+            m[3] = s * (2.0 * (bx * by + bw * bz));
+            m[4] = s * (1.0 - 2.0 * (bx * bx + bz * bz));
+            m[5] = s * (2.0 * (by * bz - bw * bx));
+            m[6] = s * (2.0 * (bx * bz - bw * by));
+            m[7] = s * (2.0 * (by * bz + bw * bx));
+            m[8] = s * (1.0 - 2.0 * (bx * bx + by * by));
+            m0 = m[0];
+            m1 = m[1];
+            m3 = m[3];
+            m4 = m[4];
+            m6 = m[6];
+            m7 = m[7];
+            memcpy(row + 4, m, sizeof m);
+        }
+        for (Py_ssize_t c = 0; c < per; c++) {
+            PyObject *o = PyFloat_FromDouble(row[c]);
+            if (o == NULL)
+                goto fail;
+            PyList_SET_ITEM(bs, w++, o);
+        }
+    }
+    Py_DECREF(rims);
+    double bq2[4] = {bw, bx, by, bz};
+    PyObject *tb = tuple_of(bq2, 4), *tm = tuple_of(m, 9);
+    if (tb == NULL || tm == NULL) {
+        Py_XDECREF(tb);
+        Py_XDECREF(tm);
+        Py_DECREF(bs);
+        return NULL;
+    }
+    return Py_BuildValue("(NNN)", bs, tb, tm);
+fail:
+    /* the list's unfilled slots are NULL, which list_dealloc allows */
+    Py_DECREF(rims);
+    Py_DECREF(bs);
+    return NULL;
+}
+
+static PyMethodDef methods[] = {
+    {"walk", (PyCFunction)(void (*)(void))native_walk, METH_FASTCALL,
+     "The crossing search and rim walk of batch._crossings (batch._walk's loop)."},
+    {"commit", (PyCFunction)(void (*)(void))native_commit, METH_FASTCALL,
+     "The commits of batch.commit_chain: commit(rims, b, m9, radius, hyper, trackball, eye)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "trackballd.controller._native",
+    "The batch path's sequential loops in C (batch._walk and batch.commit_chain).", -1,
+    methods,
+};
+
+PyMODINIT_FUNC
+PyInit__native(void)
+{
+    PyObject *m = PyModule_Create(&module);
+    if (m != NULL && PyModule_AddIntConstant(m, "VERSION", NATIVE_VERSION) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

@@ -1,0 +1,37 @@
+# Types of controller/_native.c (the batch path's sequential loops in C); see batch.py.
+from collections.abc import Sequence
+
+VERSION: int
+
+def walk(
+    lens: memoryview,
+    cxs: memoryview,
+    cys: memoryview,
+    i0: int,
+    i1: int,
+    sx: float,
+    sy: float,
+    r2: float,
+    rad: float,
+    ux: float,
+    uy: float,
+    bx: int,
+    by: int,
+    omx: float,
+    omy: float,
+    ox0: float,
+    oy0: float,
+    segs: list[float],
+    rims: list[float],
+    /,
+) -> tuple[float, float, int, int]: ...
+def commit(
+    rims: Sequence[float],
+    b: Sequence[float],
+    m9: Sequence[float],
+    radius: float,
+    hyper: bool,
+    trackball: bool,
+    eye: bool,
+    /,
+) -> tuple[list[float], tuple[float, float, float, float], tuple[float, ...]]: ...

@@ -1,0 +1,245 @@
+"""controller/_native.c against the Python loops it stands in for, bit for bit: `walk`
+against `batch._walk` on random chunks (the segments, the rim points, their types and the
+anchor left), `commit` against `commit_chain`'s Python loop, the errors Python would
+raise, and that the extension is built wherever a compiler and Python's headers are (so
+the replay's speed does not silently fall back to Python in CI).
+
+Whole drags through `feed_batch` against `feed` run with both in test_batch_rim.py."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from trackballd.controller import EYE_TARGET, RelativeBatch, batch
+
+NATIVE = batch._load_native()
+needs_native = pytest.mark.skipif(
+    NATIVE is None, reason="controller/_native.c is not built (no C compiler or Python.h)"
+)
+
+
+def bits(x: object) -> bytes:
+    return np.asarray(x, np.float64).tobytes()
+
+
+def test_built_where_a_compiler_is():
+    headers = Path(sysconfig.get_paths()["include"], "Python.h")
+    if shutil.which(sysconfig.get_config_var("CC").split()[0] or "cc") is None:
+        pytest.skip("no C compiler here: the Python loops run")
+    if not headers.exists():
+        pytest.skip(f"no {headers} here: the Python loops run")
+    assert NATIVE is not None, "pip install -e . should have built controller/_native.c"
+    assert NATIVE.__file__.startswith(str(Path(batch.__file__).parent))
+
+
+def test_environment_forces_python():
+    code = "from trackballd.controller import batch; print(batch._native is None)"
+    env = {**os.environ, "TRACKBALLD_NATIVE": "0"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "True", out.stderr
+
+
+def chunk(dx: list[int], dy: list[int], gain: float) -> batch._Run:
+    n = len(dx)
+    b = RelativeBatch("tb", np.arange(n) + 1, dx, dy, [0] * n, [1] * n)
+    run = batch._Run(b, False, 0, n)
+    run.lengths(gain)
+    return run
+
+
+def both_walks(
+    run: batch._Run,
+    i0: int,
+    i1: int,
+    gain: float,
+    sx: float,
+    sy: float,
+    radius: float,
+    ux: float,
+    uy: float,
+):
+    lens = run.lengths(gain)
+    r2 = radius * radius
+    rad = radius - (1e-6 + 1e-11 * lens[i1] + 1e-12 * radius)
+    bx, by = run.cxv[i0], run.cyv[i0]  # anchored at i0: the cursor there is u
+    got = []
+    for walk in (batch._walk, NATIVE.walk):
+        segs: list[float] = [bx, by, ux, uy, 0, 0]
+        rims: list[float] = []
+        ret = walk(
+            lens,
+            run.cxv,
+            run.cyv,
+            i0,
+            i1,
+            sx,
+            sy,
+            r2,
+            rad,
+            ux,
+            uy,
+            bx,
+            by,
+            ux,
+            uy,
+            ux,
+            uy,
+            segs,
+            rims,
+        )
+        got.append((segs, rims, ret))
+    return got
+
+
+counts = st.lists(st.integers(-40, 40), min_size=1, max_size=400)
+
+
+@needs_native
+@settings(max_examples=300, deadline=None)
+@given(
+    counts,
+    st.data(),
+    st.sampled_from([0.25, 1.0, 3.0, 9.0]),
+    st.sampled_from([(1, 1), (1, -1), (-1, 1), (-1, -1)]),
+    st.sampled_from([20.0, 120.0, 333.3]),
+    st.floats(0.0, 0.999),
+    st.floats(0.0, 2 * math.pi),
+)
+def test_walk_is_the_python_loop(dx, data, gain, signs, radius, frac, ang):
+    dy = data.draw(st.lists(st.integers(-40, 40), min_size=len(dx), max_size=len(dx)))
+    i0 = data.draw(st.integers(0, len(dx) - 1))
+    i1 = data.draw(st.integers(i0, len(dx)))
+    run = chunk(dx, dy, gain)
+    ux, uy = frac * radius * math.cos(ang), frac * radius * math.sin(ang)
+    (ps, pr, pret), (cs, cr, cret) = both_walks(
+        run, i0, i1, gain, signs[0] * gain, signs[1] * gain, radius, ux, uy
+    )
+    assert bits(cr) == bits(pr)
+    assert bits(cs) == bits(ps)
+    assert [type(v) for v in cs] == [type(v) for v in ps]  # counts stay ints
+    assert bits(cret) == bits(pret) and [type(v) for v in cret] == [type(v) for v in pret]
+
+
+@needs_native
+def test_walk_on_a_long_fast_spin():
+    # thousands of crossings, some readings crossing several times, one chunk long
+    rng = np.random.default_rng(5)
+    n = 16_384
+    ang = np.cumsum(rng.normal(0, 0.05, n))
+    dx = np.rint(30 * np.cos(ang)).astype(np.int64).tolist()
+    dy = np.rint(30 * np.sin(ang)).astype(np.int64).tolist()
+    run = chunk(dx, dy, 9.0)
+    (ps, pr, pret), (cs, cr, cret) = both_walks(run, 3, n, 9.0, 9.0, -9.0, 120.0, 1.5, -2.0)
+    assert len(pr) > 2 * 5000
+    assert bits(cr) == bits(pr) and bits(cs) == bits(ps) and bits(cret) == bits(pret)
+
+
+@needs_native
+def test_walk_rejects_what_it_cannot_read():
+    run = chunk([1, 2, 3], [0, 0, 0], 1.0)
+    lens = run.lengths(1.0)
+    args = [
+        lens,
+        run.cxv,
+        run.cyv,
+        0,
+        3,
+        1.0,
+        1.0,
+        4.0,
+        1.9,
+        0.0,
+        0.0,
+        0,
+        0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        [0, 0, 0.0, 0.0, 0, 0],
+        [],
+    ]
+    bad = list(args)
+    bad[0] = np.zeros(4, np.float32)
+    with pytest.raises(TypeError, match="float64"):
+        NATIVE.walk(*bad)
+    bad = list(args)
+    bad[1] = np.zeros(4, np.int32)
+    with pytest.raises(TypeError, match="int64"):
+        NATIVE.walk(*bad)
+    bad = list(args)
+    bad[4] = 4  # past the chunk's last position
+    with pytest.raises(IndexError):
+        NATIVE.walk(*bad)
+    with pytest.raises(TypeError, match="19 arguments"):
+        NATIVE.walk(*args[:-1])
+
+
+class _D:
+    """What commit_chain reads of a drag."""
+
+    def __init__(self, hyper: bool, mode: str, target: int, radius: float, b, m9) -> None:
+        self.pv = None
+        self.hyper, self.mode, self.target, self.radius = hyper, mode, target, radius
+        self.b, self.m9 = b, m9
+
+
+def both_commits(monkeypatch, rims, hyper, mode, target):
+    from trackballd.controller.manipulator import _matrix
+    from trackballd.geometry import Quat
+
+    b = Quat.from_axis_angle((0.3, -1.0, 0.2), 0.7)
+    m9 = _matrix(Quat.from_axis_angle((1.0, 0.5, 0.0), -0.4), -1.0)
+    out = []
+    for nat in (None, NATIVE):
+        monkeypatch.setattr(batch, "_native", nat)
+        d = _D(hyper, mode, target, 120.0, b, m9)
+        try:
+            out.append((batch.commit_chain(d, rims), d.b, d.m9, type(d.b), type(d.m9)))
+        except ZeroDivisionError as e:
+            out.append(type(e))
+    return out
+
+
+@needs_native
+@settings(max_examples=100, deadline=None)
+@given(
+    st.lists(st.floats(-400, 400), min_size=0, max_size=80).map(lambda v: v[: len(v) // 2 * 2]),
+    st.booleans(),
+    st.sampled_from(["arcball", "trackball"]),
+    st.sampled_from([1, EYE_TARGET]),
+)
+def test_commit_is_the_python_loop(rims, hyper, mode, target):
+    # any points, not only rim points: the arithmetic is the same either way
+    mp = pytest.MonkeyPatch()
+    try:
+        py, c = both_commits(mp, rims, hyper, mode, target)
+    finally:
+        mp.undo()
+    if py is ZeroDivisionError:
+        assert c is ZeroDivisionError
+        return
+    assert bits(c[0]) == bits(py[0])
+    assert bits(c[1]) == bits(py[1]) and bits(c[2]) == bits(py[2])
+    assert c[3:] == py[3:]
+
+
+@needs_native
+@pytest.mark.parametrize("hyper", [False, True])
+def test_commit_at_the_centre_raises_as_python_does(monkeypatch, hyper):
+    # a rim point at the centre is no direction: Python's division by zero, not a nan
+    got = both_commits(monkeypatch, [50.0, 0.0, 0.0, 0.0], hyper, "arcball", 1)
+    assert got[0] is got[1] or (got[0] == got[1])
+    if not hyper:
+        assert got == [ZeroDivisionError, ZeroDivisionError]
