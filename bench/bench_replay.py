@@ -193,12 +193,15 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
 
 
 HOUR = 3_600_000
+PY_LOOPS = {"TRACKBALLD_NATIVE": "0"}  # controller/_native.c's loops run in Python
 
 
-def _cli_replay(log: Path, out: Path, *extra: str) -> tuple[float, float, str]:
-    """`trackballd replay LOG --speed max --out OUT` in a fresh process: wall seconds, CPU
-    seconds, the command's own summary line (its timer starts
-    after the imports and stops before the poses are written out)."""
+def _cli_replay(
+    log: Path, out: Path, *extra: str, env: dict[str, str] | None = None
+) -> tuple[float, float, str]:
+    """`trackballd replay LOG --speed max --out OUT` in a fresh process (`env` added to
+    this one's): wall seconds, CPU seconds, the command's own summary line (its timer
+    starts after the imports and stops before the poses are written out)."""
     import resource
     import subprocess
     import sys
@@ -212,7 +215,7 @@ def _cli_replay(log: Path, out: Path, *extra: str) -> tuple[float, float, str]:
     p = subprocess.run(
         [sys.executable, "-m", "trackballd.cli.main", "replay", str(log), "--speed", "max",
          "--out", str(out), "--no-progress", *extra],
-        capture_output=True, text=True, check=True,
+        capture_output=True, text=True, check=True, env={**os.environ, **(env or {})},
     )  # fmt: skip
     return time.perf_counter() - t0, cpu() - c0, p.stderr.strip().splitlines()[0]
 
@@ -354,6 +357,12 @@ def _startup() -> float:
     return time.perf_counter() - t0
 
 
+def batch_loops_native() -> bool:
+    from trackballd.controller import batch
+
+    return batch._native is not None
+
+
 def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
     """An hour of 1 kHz input: its stages (`_stages`), then end to end: the replay with the
     parser in this thread, a second thread and a forked child, and the real command line
@@ -366,14 +375,18 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
 
     modes: list[bool | str] = [False, "thread", "process"]
     walls: dict[bool | str, list[tuple[float, float]]] = {m: [] for m in modes}
-    npz: dict[str, list[tuple[float, float, str]]] = {"off": [], "on": []}
+    npz: dict[str, list[tuple[float, float, str]]] = {"off": [], "on": [], "python": []}
     starts: list[float] = []
     loads: list[float] = []
     for _ in range(5):  # interleaved, so all see the same load
         for m in modes:
             walls[m].append(_e2e_process(log, m))
         for k in npz:
-            npz[k].append(_cli_replay(log, tmp / "poses.npz", "--parallel", k))
+            if k == "python":  # the batch path's sequential loops in Python, not C
+                run = _cli_replay(log, tmp / "poses.npz", "--parallel", "on", env=PY_LOOPS)
+            else:
+                run = _cli_replay(log, tmp / "poses.npz", "--parallel", k)
+            npz[k].append(run)
         starts.append(_startup())
         loads.append(os.getloadavg()[0])
     w = {m: statistics.median(x for x, _ in v) for m, v in walls.items()}
@@ -401,6 +414,9 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
              f"{wn[k]:.2f} s", f"{cn[k]:.2f} s", f"{wn[k] / w_seq:.2f}x"]
             for k in ("off", "on")
         ],
+        ["the same, `--parallel on`, with the batch path's sequential loops in Python "
+         "(`TRACKBALLD_NATIVE=0`: no C compiler)",
+         f"{wn['python']:.2f} s", f"{cn['python']:.2f} s", f"{wn['python'] / w_seq:.2f}x"],
         *[
             [f"`trackballd replay --speed max --out {what}` (whole process, 1 run)",
              f"{cli[k][0]:.2f} s", f"{cli[k][1]:.2f} s", f"{cli[k][0] / w_seq:.2f}x"]
@@ -423,7 +439,10 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
         "",
         f"{HOUR / 1e6:.1f} M readings, {n_poses / 1e6:.2f} M poses, log {mb:.1f} MB, "
         f"{n_runs} runs through feed_batch. Stages: CPU time of one thread, best of 2 "
-        "(the parse: best and median of 5; feed_batch: median of 5; JSON: 1).",
+        "(the parse: best and median of 5; feed_batch: median of 5; JSON: 1). The batch "
+        "path's sequential loops (the rim crossings and commits) run "
+        + ("in C (controller/_native.c)" if batch_loops_native() else "in Python (not built)")
+        + ".",
         "",
         table(["stage", "CPU"], rows_b),
         "",
@@ -443,7 +462,7 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
         "",
         table(["--parallel", "whole", "start + imports", "run_offline", "rest"], rows_w),
         "",
-        *[f"- npz --parallel {k}: {npz[k][-1][2]}" for k in npz],
+        *[f"- npz --parallel {k}: {npz[k][-1][2]}" for k in ("off", "on")],
         *[f"- {k}: {cli[k][2]}" for k in cli],
     ]
 
