@@ -243,3 +243,91 @@ def test_commit_at_the_centre_raises_as_python_does(monkeypatch, hyper):
     assert got[0] is got[1] or (got[0] == got[1])
     if not hyper:
         assert got == [ZeroDivisionError, ZeroDivisionError]
+
+
+def spins(n: int, seed: int) -> RelativeBatch:
+    """Fast spins with releases and wheel clicks between them: several free drags a chunk,
+    feed's rows (the button edges) between their rows, readings that do not move."""
+    rng = np.random.default_rng(seed)
+    ang = np.cumsum(rng.normal(0, 0.08, n))
+    dx = np.rint(14 * np.cos(ang)).astype(np.int64)
+    dy = np.rint(14 * np.sin(ang)).astype(np.int64)
+    dx[::9] = 0
+    dy[::9] = 0
+    bt = np.ones(n, np.int64)
+    wh = np.zeros(n, np.int64)
+    i = 0
+    while i < n:
+        i += int(rng.integers(20, 900))
+        bt[i : i + 2] = 0
+        wh[i + 5 : i + 6] = 1
+    return RelativeBatch("tb", np.arange(n) * 1000 + 1, dx, dy, wh, bt)
+
+
+@needs_native
+@pytest.mark.parametrize("mode", ["arcball", "trackball"])
+@pytest.mark.parametrize("mapping", ["clamp", "hyperbolic"])
+@pytest.mark.parametrize("target", [1, EYE_TARGET])
+def test_rotations_are_the_numpy_passes(monkeypatch, mode, mapping, target):
+    from trackballd.controller import MappingConfig, Pipeline, PipelineConfig
+
+    cfg = PipelineConfig(
+        target=target,
+        sphere_mapping=mapping,  # type: ignore[arg-type]
+        mapping=MappingConfig(mode=mode, gain=2.5),  # type: ignore[arg-type]
+    )
+    b = spins(40_000, 3)  # more than two chunks
+    got = []
+    for nat in (None, NATIVE):
+        monkeypatch.setattr(batch, "_native", nat)
+        got.append(Pipeline(cfg).feed_batch(b))
+    (py, c) = got
+    assert len(c) == len(py) > 30_000
+    assert bits(c.q) == bits(py.q) and bits(c.t) == bits(py.t)
+    assert np.array_equal(c.t_ns, py.t_ns) and np.array_equal(c.target, py.target)
+
+
+@needs_native
+def test_rotations_reject_jobs_that_do_not_fit():
+    q = np.zeros((8, 4))
+    cx = np.arange(6, dtype=np.int64)
+    moving = np.ones(5, np.bool_)
+    segs = np.zeros(6)
+    bl = np.array([1.0, 0.0, 0.0, 0.0])
+    m0 = (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
+
+    def call(job, qq=q, mv=moving):
+        NATIVE.rotations(
+            qq,
+            cx,
+            cx,
+            mv,
+            segs,
+            bl,
+            np.array([job], np.int64),
+            False,
+            False,
+            False,
+            100.0,
+            0.1,
+            1.0,
+            1.0,
+            m0,
+        )
+
+    call((0, 4, 0, 4, 1, 1))  # four moving readings, four rows: fine
+    assert np.isfinite(q[:4]).all() and q[:4, 0].min() > 0 and not q[4:].any()
+    with pytest.raises(ValueError, match="5 rows for 4"):
+        call((0, 5, 0, 4, 1, 1))
+    with pytest.raises(ValueError, match="more moving readings than rows"):
+        call((0, 3, 0, 4, 1, 1))
+    with pytest.raises(ValueError, match="out of range"):
+        call((0, 9, 0, 4, 1, 1))  # past q's rows
+    with pytest.raises(ValueError, match="out of range"):
+        call((0, 4, 0, 4, 2, 1))  # more segments than given
+    with pytest.raises((TypeError, ValueError), match=r"read-only|writable"):
+        ro = np.zeros((8, 4))
+        ro.flags.writeable = False
+        call((0, 4, 0, 4, 1, 1), qq=ro)
+    with pytest.raises(TypeError, match="bool"):
+        call((0, 4, 0, 4, 1, 1), mv=np.ones(5, np.int8))

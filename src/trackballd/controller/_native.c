@@ -1,5 +1,6 @@
-/* The batch path's two sequential loops, in C: `walk` (the crossing search and the rim
- * walk of batch._crossings) and `commit` (batch.commit_chain). Each is the Python loop
+/* The batch path's loops, in C: `walk` (the crossing search and the rim walk of
+ * batch._crossings), `commit` (batch.commit_chain) and `rotations` (batch._free_group's
+ * numpy passes, fused: one pass over the readings instead of ~40 over arrays). Each is the Python loop
  * it stands in for, operation for operation in the same order, on IEEE doubles, so the
  * poses stay bit for bit what `Pipeline.feed` gives: no fused multiply-add (setup.py
  * builds this with -ffp-contract=off), no reassociation, sqrt correctly rounded as
@@ -18,7 +19,7 @@
 #include <stdint.h>
 #include <string.h>
 
-#define NATIVE_VERSION 1
+#define NATIVE_VERSION 2
 
 static int
 get_buf(PyObject *obj, Py_buffer *view, char kind, const char *name)
@@ -425,11 +426,207 @@ fail:
     return NULL;
 }
 
+static int
+get_wbuf(PyObject *obj, Py_buffer *view, const char *name)
+{
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
+        return -1;
+    const char *f = view->format ? view->format : "B";
+    if (*f == '@' || *f == '=' || *f == '<')
+        f++;
+    if (view->itemsize != 8 || f[0] != 'd' || f[1] != '\0') {
+        PyErr_Format(PyExc_TypeError, "%s: a writable contiguous buffer of float64 expected",
+                     name);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+static int
+get_bools(PyObject *obj, Py_buffer *view, const char *name)
+{
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return -1;
+    const char *f = view->format ? view->format : "B";
+    if (view->itemsize != 1 || f[0] != '?' || f[1] != '\0') {
+        PyErr_Format(PyExc_TypeError, "%s: a contiguous buffer of bool expected", name);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+/* numpy's maximum(x, 0.0): x when x >= 0 or x is nan */
+static inline double
+max0(double x)
+{
+    return (x >= 0.0 || isnan(x)) ? x : 0.0;
+}
+
+/* The loop of batch._free_group (its numpy passes, `_free_quats` and `_qmul_into`, one
+ * reading at a time in their order of operations):
+ * rotations(q, cx, cy, moving, segs, bl, jobs, hyper, trackball, eye, r2, inv_r, sx, sy, m0).
+ * jobs: int64 (nj, 6), a job's rows r0..r1, its span i0..i1 of the chunk, how many
+ * segments (6 numbers each in segs) and b entries (4, or 13 for the eye, in bl) it has. */
+static PyObject *
+native_rotations(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 15) {
+        PyErr_Format(PyExc_TypeError, "rotations() takes 15 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    double r2, inv_r, sx, sy, m0[9] = {0};
+    int hyper = PyObject_IsTrue(args[7]), trackball = PyObject_IsTrue(args[8]),
+        eye = PyObject_IsTrue(args[9]);
+    if (hyper < 0 || trackball < 0 || eye < 0 || arg_double(args[10], &r2) ||
+        arg_double(args[11], &inv_r) || arg_double(args[12], &sx) || arg_double(args[13], &sy))
+        return NULL;
+    if (!eye && floats_of(args[14], m0, 9, "m0") < 0)
+        return NULL;
+    Py_buffer bq, bcx, bcy, bmv, bsg, bbl, bjb;
+    int got = 0;
+    PyObject *result = NULL;
+    if (get_wbuf(args[0], &bq, "q") < 0)
+        goto done;
+    got = 1;
+    if (get_buf(args[1], &bcx, 'q', "cx") < 0)
+        goto done;
+    got = 2;
+    if (get_buf(args[2], &bcy, 'q', "cy") < 0)
+        goto done;
+    got = 3;
+    if (get_bools(args[3], &bmv, "moving") < 0)
+        goto done;
+    got = 4;
+    if (get_buf(args[4], &bsg, 'd', "segs") < 0)
+        goto done;
+    got = 5;
+    if (get_buf(args[5], &bbl, 'd', "bl") < 0)
+        goto done;
+    got = 6;
+    if (get_buf(args[6], &bjb, 'q', "jobs") < 0)
+        goto done;
+    got = 7;
+    {
+        double *q = (double *)bq.buf;
+        const int64_t *cx = (const int64_t *)bcx.buf, *cy = (const int64_t *)bcy.buf;
+        const char *moving = (const char *)bmv.buf;
+        const double *segs = (const double *)bsg.buf, *bl = (const double *)bbl.buf;
+        const int64_t *jobs = (const int64_t *)bjb.buf;
+        Py_ssize_t nq = bq.len / 32, ncx = bcx.len / 8, nmv = bmv.len;
+        Py_ssize_t nsg = bsg.len / 48, w = eye ? 13 : 4, nbl = bbl.len / (8 * w);
+        Py_ssize_t nj = bjb.len / 48;
+        if (bcy.len / 8 < ncx || nmv + 1 > ncx) {
+            PyErr_SetString(PyExc_ValueError, "rotations(): cx, cy and moving disagree");
+            goto done;
+        }
+        double half = 0.5 * r2;
+        Py_ssize_t soff = 0, boff = 0;
+        for (Py_ssize_t j = 0; j < nj; j++) {
+            const int64_t *jb = jobs + 6 * j;
+            int64_t r0 = jb[0], r1 = jb[1], i0 = jb[2], i1 = jb[3], ns = jb[4], nb = jb[5];
+            if (r0 < 0 || r1 < r0 || r1 > nq || i0 < 0 || i1 < i0 || i1 > nmv || ns < 1 ||
+                soff + ns > nsg || nb < 1 || boff + nb > nbl) {
+                PyErr_Format(PyExc_ValueError, "rotations(): job %zd out of range", j);
+                goto done;
+            }
+            int64_t row = r0;
+            for (int64_t s = 0; s < ns; s++) {
+                const double *sg = segs + 6 * (soff + s);
+                int64_t start = i0 + (int64_t)sg[4];
+                int64_t end = s + 1 < ns ? i0 + (int64_t)sg[6 + 4] : i1;
+                int64_t e = (int64_t)sg[5];
+                if (start < i0 || end > i1 || start > end || e < 0 || e >= nb) {
+                    PyErr_Format(PyExc_ValueError, "rotations(): job %zd's segment %lld is "
+                                 "out of range", j, (long long)s);
+                    goto done;
+                }
+                const double *be = bl + w * (boff + e);
+                double bw = be[0], bx = be[1], by = be[2], bz = be[3];
+                const double *m = eye ? be + 4 : m0;
+                double ax = sg[0], ay = sg[1], ux = sg[2], uy = sg[3];
+                for (int64_t k = start; k < end; k++) {
+                    if (!moving[k])
+                        continue;
+                    if (row >= r1) {
+                        PyErr_Format(PyExc_ValueError, "rotations(): job %zd has more "
+                                     "moving readings than rows", j);
+                        goto done;
+                    }
+                    double ox = ((double)cx[k + 1] - ax) * sx + ux;
+                    double oy = ((double)cy[k + 1] - ay) * sy + uy;
+                    double rho2 = ox * ox + oy * oy;
+                    double vx, vy, vz;
+                    if (hyper) {
+                        double z = rho2 <= half ? sqrt(max0(r2 - rho2)) : half / sqrt(rho2);
+                        double nn = 1.0 / sqrt(z * z + rho2);
+                        vx = ox * nn;
+                        vy = oy * nn;
+                        vz = z * nn;
+                    }
+                    else {
+                        vx = ox * inv_r;
+                        vy = oy * inv_r;
+                        vz = sqrt(r2 - rho2) * inv_r;
+                    }
+                    double mw, mx, my;
+                    if (trackball) {
+                        double hz = vz + 1.0;
+                        double nn = 1.0 / sqrt(vx * vx + vy * vy + hz * hz);
+                        mw = hz * nn;
+                        mx = -vy * nn;
+                        my = vx * nn;
+                    }
+                    else {
+                        mw = vz;
+                        mx = -vy;
+                        my = vx;
+                    }
+                    double wx = m[0] * mx + m[1] * my;
+                    double wy = m[3] * mx + m[4] * my;
+                    double wz = m[6] * mx + m[7] * my;
+                    double *o = q + 4 * row++;
+                    o[0] = mw * bw - wx * bx - wy * by - wz * bz;
+                    o[1] = mw * bx + bw * wx + wy * bz - wz * by;
+                    o[2] = mw * by + bw * wy + wz * bx - wx * bz;
+                    o[3] = mw * bz + bw * wz + wx * by - wy * bx;
+                }
+            }
+            if (row != r1) {
+                PyErr_Format(PyExc_ValueError, "rotations(): job %zd has %lld rows for %lld "
+                             "moving readings", j, (long long)(r1 - r0), (long long)(row - r0));
+                goto done;
+            }
+            soff += ns;
+            boff += nb;
+        }
+        if (soff != nsg || boff != nbl) {
+            PyErr_SetString(PyExc_ValueError, "rotations(): segs or bl longer than the jobs");
+            goto done;
+        }
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    if (got >= 1) PyBuffer_Release(&bq);
+    if (got >= 2) PyBuffer_Release(&bcx);
+    if (got >= 3) PyBuffer_Release(&bcy);
+    if (got >= 4) PyBuffer_Release(&bmv);
+    if (got >= 5) PyBuffer_Release(&bsg);
+    if (got >= 6) PyBuffer_Release(&bbl);
+    if (got >= 7) PyBuffer_Release(&bjb);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"walk", (PyCFunction)(void (*)(void))native_walk, METH_FASTCALL,
      "The crossing search and rim walk of batch._crossings (batch._walk's loop)."},
     {"commit", (PyCFunction)(void (*)(void))native_commit, METH_FASTCALL,
      "The commits of batch.commit_chain: commit(rims, b, m9, radius, hyper, trackball, eye)."},
+    {"rotations", (PyCFunction)(void (*)(void))native_rotations, METH_FASTCALL,
+     "The free drags' rotations of batch._free_group, into q."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -35,3 +35,21 @@ def commit(
     eye: bool,
     /,
 ) -> tuple[list[float], tuple[float, float, float, float], tuple[float, ...]]: ...
+def rotations(
+    q: object,
+    cx: object,
+    cy: object,
+    moving: object,
+    segs: object,
+    bl: object,
+    jobs: object,
+    hyper: bool,
+    trackball: bool,
+    eye: bool,
+    r2: float,
+    inv_r: float,
+    sx: float,
+    sy: float,
+    m0: Sequence[float],
+    /,
+) -> None: ...

@@ -62,17 +62,17 @@ F64 = NDArray[np.float64]
 
 
 def _load_native() -> Any:
-    """controller/_native.c, the two sequential loops below (`_walk`, `commit_chain`) in
-    C, when it was built and is this source's version; None runs them in Python (the
-    same poses, to the bit, ~0.2 s more an hour of replay). TRACKBALLD_NATIVE=0 forces
-    Python (benchmarks compare the two)."""
+    """controller/_native.c, the loops below (`_walk`, `commit_chain`, `_free_group`'s
+    passes) in C, when it was built and is this source's version; None runs them in
+    Python and numpy (the same poses, to the bit, ~0.3 s more CPU an hour of replay).
+    TRACKBALLD_NATIVE=0 forces Python (benchmarks compare the two)."""
     if os.environ.get("TRACKBALLD_NATIVE", "1") == "0":
         return None
     try:
         from . import _native
     except ImportError:
         return None
-    return _native if getattr(_native, "VERSION", None) == 1 else None
+    return _native if getattr(_native, "VERSION", None) == 2 else None
 
 
 _native: Any = _load_native()
@@ -997,6 +997,14 @@ def _free_group(out: _Out, run: _Run, key: Any, jobs: list[Any]) -> None:
     nbs = [len(x) // w for x in bls]
     segs = _floats(sgs)
     bl = _floats(bls)
+    nat = _native
+    if nat is not None:  # the passes below, one reading at a time, to the bit
+        spec = [(*j[1:5], ns, nb) for j, ns, nb in zip(jobs, nsegs, nbs, strict=True)]
+        nat.rotations(
+            out.q, run.cx, run.cy, run.moving, segs, bl, np.array(spec, np.int64),
+            hyper, trackball, eye, r2, inv_r, sx, sy, m0,
+        )  # fmt: skip
+        return
     nj = len(jobs)
     cols = np.array([j[1:5] for j in jobs], np.intp).T  # row start, stop, i0, i1
     r0s, r1s, i0s, i1s = cols[0], cols[1], cols[2], cols[3]
