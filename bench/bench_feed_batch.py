@@ -4,8 +4,9 @@ the whole hour's feed_batch <= 0.3 s), per free drag configuration.
 The input is `bench_replay`'s hour (`synthesize(HOUR, seed=2)`: drags of 0.2-3 s, hover
 between them, a wheel click now and then), cut into the runs `Replayer` hands to
 feed_batch (`MAX_RUN` readings). A 120 px sphere, so the cursor crosses the rim every few
-dozen readings: most of the Python per reading is then per crossing (`_crossings`,
-`commit_chain`). CPU time of this thread (`time.process_time`), median of 5 after a
+dozen readings: most of the Python per reading was then per crossing (`_crossings`,
+`commit_chain`; now in C, controller/_native.c, with the free drags' rotations, and the
+table gives batch.py's own Python loops beside them). CPU time of this thread (`time.process_time`), median of 5 after a
 warm-up, each configuration in a fresh Pipeline.
 
     python -m bench feed_batch                       # the table, as `make bench` runs it
@@ -91,31 +92,70 @@ def crossings(cfg: PipelineConfig, runs: list[RB]) -> int:
     return n
 
 
+COLUMNS = [
+    "configuration", "median", "min", "readings/s", "loops in Python", "bit-identical",
+    "poses", "crossings",
+]  # fmt: skip
+
+
+def _with_loops(native: Any, fn: Callable[[], Any]) -> Any:
+    """fn() with batch.py's C loops (controller/_native.c) or, for None, its Python ones."""
+    saved = batch_mod._native
+    batch_mod._native = native
+    try:
+        return fn()
+    finally:
+        batch_mod._native = saved
+
+
 def run() -> str:
     runs = hour_runs()
+    native = batch_mod._native
+    peers = {"C": native, "Python": None} if native is not None else {"Python": None}
     rows = []
     for name, cfg in CONFIGS.items():
-        out = feed_all(cfg, runs)  # warm-up, and the pose count
-        ts = [cpu(lambda cfg=cfg: feed_all(cfg, runs)) for _ in range(REPEAT)]
-        med = statistics.median(ts)
-        n_poses = sum(len(p) for p in out)
+        outs = {k: _with_loops(n, lambda cfg=cfg: feed_all(cfg, runs)) for k, n in peers.items()}
+        ref = outs["Python"]
+        same = all(
+            np.array_equal(a.q.view(np.int64), b.q.view(np.int64))
+            and np.array_equal(a.t.view(np.int64), b.t.view(np.int64))
+            for out in outs.values()
+            for a, b in zip(out, ref, strict=True)
+        )
+        ts: dict[str, list[float]] = {k: [] for k in peers}
+        for i in range(REPEAT):  # interleaved, the order reversed every round
+            for k in list(peers)[:: 1 if i % 2 else -1]:
+                ts[k].append(
+                    _with_loops(peers[k], lambda cfg=cfg: cpu(lambda: feed_all(cfg, runs)))
+                )
+        med = {k: statistics.median(v) for k, v in ts.items()}
+        first = next(iter(peers))
+        n_poses = sum(len(p) for p in outs[first])
         rows.append(
             [
                 name,
-                f"{med:.3f} s",
-                f"{min(ts):.3f} s",
-                f"{HOUR / med / 1e6:.1f} M/s",
+                f"{med[first]:.3f} s",
+                f"{min(ts[first]):.3f} s",
+                f"{HOUR / med[first] / 1e6:.1f} M/s",
+                f"{med['Python']:.3f} s ({med['Python'] / med[first]:.2f}x)",
+                "yes" if same else "NO",
                 f"{n_poses:,}",
                 f"{crossings(cfg, runs):,}",
             ]
         )
+    loops = (
+        "batch.py's loops in C (controller/_native.c), beside the same loops in Python "
+        "and numpy (`TRACKBALLD_NATIVE=0`, as without a C compiler), interleaved"
+        if native is not None
+        else "controller/_native.c is not built here: batch.py's loops in Python and numpy"
+    )
     return "\n".join(
         [
             f"An hour of 1 kHz input ({HOUR / 1e6:.1f} M readings, {len(runs)} runs of "
-            f"{MAX_RUN}), CPU time of `feed_batch` alone, median and min of {REPEAT}. "
-            "Goal: <= 0.3 s for the default configuration.",
+            f"{MAX_RUN}), CPU time of `feed_batch` alone, median and min of {REPEAT}; "
+            f"{loops}. Goal: <= 0.3 s for the default configuration.",
             "",
-            table(["configuration", "median", "min", "readings/s", "poses", "crossings"], rows),
+            table(COLUMNS, rows),
         ]
     )
 

@@ -414,8 +414,8 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
              f"{wn[k]:.2f} s", f"{cn[k]:.2f} s", f"{wn[k] / w_seq:.2f}x"]
             for k in ("off", "on")
         ],
-        ["the same, `--parallel on`, with the batch path's sequential loops in Python "
-         "(`TRACKBALLD_NATIVE=0`: no C compiler)",
+        ["the same, `--parallel on`, with the batch path's C loops in Python and numpy "
+         "(`TRACKBALLD_NATIVE=0`, as without a C compiler)",
          f"{wn['python']:.2f} s", f"{cn['python']:.2f} s", f"{wn['python'] / w_seq:.2f}x"],
         *[
             [f"`trackballd replay --speed max --out {what}` (whole process, 1 run)",
@@ -440,7 +440,7 @@ def breakdown(tmp: Path, cfg: PipelineConfig) -> list[str]:
         f"{HOUR / 1e6:.1f} M readings, {n_poses / 1e6:.2f} M poses, log {mb:.1f} MB, "
         f"{n_runs} runs through feed_batch. Stages: CPU time of one thread, best of 2 "
         "(the parse: best and median of 5; feed_batch: median of 5; JSON: 1). The batch "
-        "path's sequential loops (the rim crossings and commits) run "
+        "path's loops (the rim crossings, the commits and the free drags' rotations) run "
         + ("in C (controller/_native.c)" if batch_loops_native() else "in Python (not built)")
         + ".",
         "",
