@@ -1,9 +1,10 @@
 """The one thing pyproject.toml cannot say without setuptools' experimental table: the
-batch path's two sequential loops in C (src/trackballd/controller/_native.c).
+project's C extensions, the batch path's loops (src/trackballd/controller/_native.c) and
+the stream client's per-pose decode (src/trackballd/stream/_wire.c).
 
-Optional: without a compiler the build goes on and controller/batch.py runs the same
-loops in Python, to the bit. -ffp-contract=off: no fused multiply-add, which would round
-differently from Python's floats.
+Optional: without a compiler the build goes on and the Python beside each runs the same
+code, to the bit (src/trackballd/native.py). -ffp-contract=off: no fused multiply-add,
+which would round differently from Python's floats.
 """
 
 from setuptools import Extension, setup
@@ -15,6 +16,12 @@ setup(
             ["src/trackballd/controller/_native.c"],
             extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math"],
             optional=True,
-        )
+        ),
+        Extension(
+            "trackballd.stream._wire",
+            ["src/trackballd/stream/_wire.c"],
+            extra_compile_args=["-O2"],
+            optional=True,
+        ),
     ]
 )

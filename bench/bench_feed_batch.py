@@ -6,8 +6,9 @@ between them, a wheel click now and then), cut into the runs `Replayer` hands to
 feed_batch (`MAX_RUN` readings). A 120 px sphere, so the cursor crosses the rim every few
 dozen readings: most of the Python per reading was then per crossing (`_crossings`,
 `commit_chain`; now in C, controller/_native.c, with the free drags' rotations, and the
-table gives batch.py's own Python loops beside them). CPU time of this thread (`time.process_time`), median of 5 after a
-warm-up, each configuration in a fresh Pipeline.
+table gives batch.py's own Python loops beside them). CPU time of this thread
+(`time.process_time`), median of 5 after a warm-up, each configuration in a fresh
+Pipeline.
 
     python -m bench feed_batch                       # the table, as `make bench` runs it
     python -m bench.bench_feed_batch --against main  # beside batch.py of another revision

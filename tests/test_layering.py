@@ -15,8 +15,9 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "trackballd"
 
-# What each top-level package may import (besides itself, errors, __version__ and _lazy,
-# the helper packages use to load their re-exports on first use).
+# What each top-level package may import (besides itself, errors, __version__, _lazy,
+# the helper packages use to load their re-exports on first use, and native, which loads
+# the C extensions beside the Python they stand in for).
 ALLOWED = {
     "geometry": set(),
     "devices": set(),
@@ -28,7 +29,7 @@ ALLOWED = {
     "daemon": {"geometry", "devices", "controller", "stream", "config", "record"},
     "cli": {"geometry", "devices", "controller", "stream", "config", "record", "daemon", "viewer"},
 }
-ALWAYS = {"errors", "__version__", "_lazy"}
+ALWAYS = {"errors", "__version__", "_lazy", "native"}
 BACKENDS = {"hid", "serial", "evdev", "sim"}
 DEVICE_CORE = {"readings", "base", "urls"}
 IO_MODULES = {"backend", "transport", "device", "virtual", "listing"}

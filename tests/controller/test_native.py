@@ -331,3 +331,10 @@ def test_rotations_reject_jobs_that_do_not_fit():
         call((0, 4, 0, 4, 1, 1), qq=ro)
     with pytest.raises(TypeError, match="bool"):
         call((0, 4, 0, 4, 1, 1), mv=np.ones(5, np.int8))
+
+
+def test_load_takes_only_its_own_extensions():
+    from trackballd.native import load
+
+    with pytest.raises(ValueError, match="not one of"):
+        load("os", 1)

@@ -179,6 +179,7 @@ FORBIDDEN_MODULES = {"pickle", "cPickle", "dill", "marshal", "shelve", "yaml", "
 # _lazy.py, from the table of its own submodules a package __init__ passes it.
 IMPORT_MODULE_ALLOWED = {
     "_lazy.py",
+    "native.py",  # only the names in native.EXTENSIONS
     "cli/main.py",
     "devices/urls.py",
     "devices/_moved.py",

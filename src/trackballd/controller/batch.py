@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import math
 import mmap
-import os
 from bisect import bisect_left
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -48,6 +47,7 @@ from numpy.typing import NDArray
 
 from ..devices.readings import RelativeMotion
 from ..geometry import Quat, RigTForm
+from ..native import load as load_native
 from .inertia import WINDOW_NS
 from .manipulator import _free_rbt, _matrix
 from .pose import EYE_TARGET, Pose
@@ -63,16 +63,9 @@ F64 = NDArray[np.float64]
 
 def _load_native() -> Any:
     """controller/_native.c, the loops below (`_walk`, `commit_chain`, `_free_group`'s
-    passes) in C, when it was built and is this source's version; None runs them in
-    Python and numpy (the same poses, to the bit, ~0.3 s more CPU an hour of replay).
-    TRACKBALLD_NATIVE=0 forces Python (benchmarks compare the two)."""
-    if os.environ.get("TRACKBALLD_NATIVE", "1") == "0":
-        return None
-    try:
-        from . import _native
-    except ImportError:
-        return None
-    return _native if getattr(_native, "VERSION", None) == 2 else None
+    passes) in C, or None: they run in Python and numpy (the same poses, to the bit,
+    ~0.3 s more CPU an hour of replay). See trackballd/native.py."""
+    return load_native("trackballd.controller._native", 2)
 
 
 _native: Any = _load_native()

@@ -42,6 +42,7 @@ _MIN_SILENCE_S = 0.3
 _TIMEVAL = struct.Struct("@ll")
 _DONTWAIT: int = getattr(socket, "MSG_DONTWAIT", 0)
 _monotonic = time.monotonic
+_lone_pose = P.lone_pose  # (C when stream/_wire.c is built: protocol.lone_pose)
 
 
 def _quantize_wait(wait_s: float) -> float:
@@ -516,7 +517,7 @@ class PoseClient:
                     self._lost(e.strerror or str(e))
                     continue
                 self._last_rx = _monotonic()
-                pose = self._conn.lone_pose(self._rbuf, n)
+                pose = _lone_pose(self._conn, self._rbuf, n)
                 if pose is not None:
                     self.received += 1
                     self._latest[pose.target] = pose

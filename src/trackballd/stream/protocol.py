@@ -15,15 +15,16 @@ from __future__ import annotations
 import hmac
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Final
+from typing import Any, Final
 
 from ..controller import MODES, Mode, Pose, Viewport
 from ..controller.pose import new_pose
 from ..errors import ProtocolError
 from ..geometry import Quat, RigTForm
+from ..native import load as load_native
 
 SYNC: Final = 0xB7
 MAGIC: Final = b"TKBD"
@@ -824,7 +825,7 @@ class ClientConnection:
         if not buf and len(data) == POSE_FRAME_SIZE:
             # The stream's usual read: one whole POSE frame (anything odd about it is left
             # to the loop below, which says what).
-            pose = self.lone_pose(data, POSE_FRAME_SIZE)
+            pose = lone_pose(self, data, POSE_FRAME_SIZE)
             if pose is not None:
                 return [pose]
         # Parse `data` in place when nothing is held back (the usual case: whole frames
@@ -956,6 +957,22 @@ class ClientConnection:
             raise ProtocolError(f"unexpected message type 0x{mtype:02x} from the server")
         self.skipped += 1  # a newer server's addition: skip by its length
         return None
+
+
+def _load_wire() -> Any:
+    """stream/_wire.c, `ClientConnection.lone_pose` in C (see trackballd/native.py)."""
+    wire = load_native("trackballd.stream._wire", 1)
+    if wire is not None:
+        wire.setup(Pose, RigTForm, Quat)
+    return wire
+
+
+_wire = _load_wire()
+# The client's per-pose decode: `lone_pose(conn, data, n)` is `conn.lone_pose(data, n)`,
+# in C when stream/_wire.c is built (the same Pose, its checks the same).
+lone_pose: Callable[[ClientConnection, bytes | bytearray | memoryview, int], Pose | None] = (
+    ClientConnection.lone_pose if _wire is None else _wire.lone_pose
+)
 
 
 def _size(mtype: int, p: bytes, size: int) -> None:
