@@ -61,21 +61,10 @@ bisect_left(const double *a, double x, Py_ssize_t lo, Py_ssize_t hi)
     return lo;
 }
 
+/* list.append(o) of a new reference o (NULL: its constructor failed), which it releases */
 static int
-append_float(PyObject *list, double v)
+append_new(PyObject *list, PyObject *o)
 {
-    PyObject *o = PyFloat_FromDouble(v);
-    if (o == NULL)
-        return -1;
-    int r = PyList_Append(list, o);
-    Py_DECREF(o);
-    return r;
-}
-
-static int
-append_int(PyObject *list, long long v)
-{
-    PyObject *o = PyLong_FromLongLong(v);
     if (o == NULL)
         return -1;
     int r = PyList_Append(list, o);
@@ -208,7 +197,8 @@ native_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
                 s = 1.0;
             double rx = px + s * ddx;
             double ry = py + s * ddy;
-            if (append_float(rims, rx) < 0 || append_float(rims, ry) < 0)
+            if (append_new(rims, PyFloat_FromDouble(rx)) < 0 ||
+                append_new(rims, PyFloat_FromDouble(ry)) < 0)
                 goto done;
             nrims++;
             ox -= rx;
@@ -221,9 +211,12 @@ native_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         uy = oy;
         bx = bx_;
         by = by_;
-        if (append_int(segs, bx) < 0 || append_int(segs, by) < 0 ||
-            append_float(segs, ux) < 0 || append_float(segs, uy) < 0 ||
-            append_int(segs, (long long)(j - i0)) < 0 || append_int(segs, (long long)nrims) < 0)
+        if (append_new(segs, PyLong_FromLongLong(bx)) < 0 ||
+            append_new(segs, PyLong_FromLongLong(by)) < 0 ||
+            append_new(segs, PyFloat_FromDouble(ux)) < 0 ||
+            append_new(segs, PyFloat_FromDouble(uy)) < 0 ||
+            append_new(segs, PyLong_FromLongLong((long long)(j - i0))) < 0 ||
+            append_new(segs, PyLong_FromLongLong((long long)nrims)) < 0)
             goto done;
         pos = k;
         omx = ux;
@@ -633,7 +626,7 @@ static PyMethodDef methods[] = {
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "trackballd.controller._native",
     "The batch path's sequential loops in C (batch._walk and batch.commit_chain).", -1,
-    methods,
+    methods, NULL, NULL, NULL, NULL,
 };
 
 PyMODINIT_FUNC

@@ -150,11 +150,8 @@ wire_lone_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     unsigned char b[FRAME_SIZE];
     memcpy(b, view.buf, FRAME_SIZE);
-    if (b[1] != POSE_TYPE) {
-        result = Py_None;
-        Py_INCREF(result);
-        goto done;
-    }
+    if (b[1] != POSE_TYPE)
+        goto none;
     PyObject *opened = PyObject_GetAttr(conn, s_opened);
     if (opened == NULL)
         goto done;
@@ -164,11 +161,8 @@ wire_lone_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         goto done;
     unsigned length = (unsigned)b[2] | ((unsigned)b[3] << 8);
     unsigned dev = (unsigned)b[20] | ((unsigned)b[21] << 8);
-    if (!is_open || b[0] != SYNC || length != POSE_LEN) {
-        result = Py_None;
-        Py_INCREF(result);
-        goto done;
-    }
+    if (!is_open || b[0] != SYNC || length != POSE_LEN)
+        goto none;
     PyObject *devices = PyObject_GetAttr(conn, s_devices);
     if (devices == NULL)
         goto done;
@@ -182,10 +176,8 @@ wire_lone_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_DECREF(key);
     Py_DECREF(devices);
     if (name == NULL) {
-        if (!PyErr_Occurred()) {
-            result = Py_None;
-            Py_INCREF(result);
-        }
+        if (!PyErr_Occurred())
+            goto none;
         goto done;
     }
     double v[7];
@@ -221,6 +213,10 @@ wire_lone_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         goto done;
     }
     result = p;
+    goto done;
+none: /* not a lone, good POSE frame: receive_data decodes it, or says what is wrong */
+    result = Py_None;
+    Py_INCREF(result);
 done:
     Py_XDECREF(name);
     PyBuffer_Release(&view);
@@ -238,7 +234,7 @@ static PyMethodDef methods[] = {
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "trackballd.stream._wire",
     "The stream client's per-pose decode in C (protocol.ClientConnection.lone_pose).", -1,
-    methods,
+    methods, NULL, NULL, NULL, NULL,
 };
 
 PyMODINIT_FUNC
