@@ -338,3 +338,20 @@ def test_load_takes_only_its_own_extensions():
 
     with pytest.raises(ValueError, match="not one of"):
         load("os", 1)
+
+
+@needs_native
+def test_walk_counts_rim_points_already_in_the_list():
+    # `segs` names how many rim points came before each segment: len(rims) >> 1, so a
+    # list that arrives with points in it counts them too
+    run = chunk([30] * 40, [7] * 40, 3.0)
+    lens = run.lengths(3.0)
+    got = []
+    for walk in (batch._walk, NATIVE.walk):
+        segs: list[float] = [0, 0, 0.0, 0.0, 0, 0]
+        rims: list[float] = [1.0, 2.0, 3.0, 4.0]
+        walk(lens, run.cxv, run.cyv, 0, 40, 3.0, 3.0, 100.0**2, 99.0, 0.0, 0.0, 0, 0,
+             0.0, 0.0, 0.0, 0.0, segs, rims)  # fmt: skip
+        got.append((segs, rims))
+    assert bits(got[1][0]) == bits(got[0][0]) and bits(got[1][1]) == bits(got[0][1])
+    assert got[0][0][11] == 2 + 1  # the first crossing's one rim point, after the two

@@ -137,7 +137,7 @@ native_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     const double *lens = (const double *)bl.buf;
     const int64_t *cxs = (const int64_t *)bcx.buf;
     const int64_t *cys = (const int64_t *)bcy.buf;
-    Py_ssize_t nrims = PyList_GET_SIZE(rims);
+    Py_ssize_t nrims = PyList_GET_SIZE(rims) / 2; /* pairs, as len(rims) >> 1 */
     Py_ssize_t end = i1 + 1, pos = i0;
     for (;;) {
         double x = lens[pos] + (rad - sqrt(omx * omx + omy * omy));

@@ -26,9 +26,10 @@ a different order), at millions of readings per second:
   so there is no exact parallel scan). (3) The sphere mapping, the quaternions
   and the composition with each segment's start rotation, the segments' values
   repeated from one table, for all of a chunk's free drag spans at once
-  (`_free_poses`). Python is per crossing (about 2 us of float arithmetic on
-  this VM, most of what is left of the time on a fast spin), numpy per chunk
-  and per reading.
+  (`_free_poses`). The crossings, the commits and that last pass run in C
+  (controller/_native.c) when it is built, each the Python and numpy code here
+  operation for operation; without it they run here (about 2 us of Python a
+  crossing on this VM), to the same bits.
 - Rolling drags multiply per-reading rotations: a blocked parallel prefix
   product (Python loops over the block length only).
 """
