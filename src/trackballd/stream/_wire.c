@@ -6,8 +6,8 @@
  * and as this function's oracle (tests/stream/test_wire_native.py).
  *
  * Why C: at 1 kHz the client wakes with its caches cold, and the ~40 bytecodes and five
- * Python calls of the decode were a third of the stream's latency beyond a bare socket
- * relay's (docs/performance.md). */
+ * Python calls of the decode were measurable in the stream's latency against a bare
+ * socket relay's (docs/performance.md, the live path's seventh round). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
