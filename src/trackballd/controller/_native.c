@@ -21,19 +21,28 @@
 
 #define NATIVE_VERSION 2
 
+/* A contiguous buffer of one kind: 'd' float64, 'q' int64 ('l' or 'q'), '?' bool; 'D' is
+ * a writable float64 one. */
 static int
 get_buf(PyObject *obj, Py_buffer *view, char kind, const char *name)
 {
-    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (kind == 'D' ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) < 0)
         return -1;
     const char *f = view->format ? view->format : "B";
     if (*f == '@' || *f == '=' || *f == '<')
         f++;
-    int ok = view->itemsize == 8 && f[1] == '\0' &&
-             (kind == 'd' ? f[0] == 'd' : (f[0] == 'l' || f[0] == 'q'));
+    int ok = f[0] != '\0' && f[1] == '\0';
+    if (kind == 'd' || kind == 'D')
+        ok = ok && view->itemsize == 8 && f[0] == 'd';
+    else if (kind == 'q')
+        ok = ok && view->itemsize == 8 && (f[0] == 'l' || f[0] == 'q');
+    else
+        ok = ok && view->itemsize == 1 && f[0] == '?';
     if (!ok) {
         PyErr_Format(PyExc_TypeError, "%s: a contiguous buffer of %s expected", name,
-                     kind == 'd' ? "float64" : "int64");
+                     kind == 'D' ? "float64, writable," : kind == 'd' ? "float64"
+                     : kind == 'q' ? "int64" : "bool");
         PyBuffer_Release(view);
         return -1;
     }
@@ -419,37 +428,6 @@ fail:
     return NULL;
 }
 
-static int
-get_wbuf(PyObject *obj, Py_buffer *view, const char *name)
-{
-    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | PyBUF_WRITABLE) < 0)
-        return -1;
-    const char *f = view->format ? view->format : "B";
-    if (*f == '@' || *f == '=' || *f == '<')
-        f++;
-    if (view->itemsize != 8 || f[0] != 'd' || f[1] != '\0') {
-        PyErr_Format(PyExc_TypeError, "%s: a writable contiguous buffer of float64 expected",
-                     name);
-        PyBuffer_Release(view);
-        return -1;
-    }
-    return 0;
-}
-
-static int
-get_bools(PyObject *obj, Py_buffer *view, const char *name)
-{
-    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
-        return -1;
-    const char *f = view->format ? view->format : "B";
-    if (view->itemsize != 1 || f[0] != '?' || f[1] != '\0') {
-        PyErr_Format(PyExc_TypeError, "%s: a contiguous buffer of bool expected", name);
-        PyBuffer_Release(view);
-        return -1;
-    }
-    return 0;
-}
-
 /* numpy's maximum(x, 0.0): x when x >= 0 or x is nan */
 static inline double
 max0(double x)
@@ -481,7 +459,7 @@ native_rotations(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_buffer bq, bcx, bcy, bmv, bsg, bbl, bjb;
     int got = 0;
     PyObject *result = NULL;
-    if (get_wbuf(args[0], &bq, "q") < 0)
+    if (get_buf(args[0], &bq, 'D', "q") < 0)
         goto done;
     got = 1;
     if (get_buf(args[1], &bcx, 'q', "cx") < 0)
@@ -490,7 +468,7 @@ native_rotations(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     if (get_buf(args[2], &bcy, 'q', "cy") < 0)
         goto done;
     got = 3;
-    if (get_bools(args[3], &bmv, "moving") < 0)
+    if (get_buf(args[3], &bmv, '?', "moving") < 0)
         goto done;
     got = 4;
     if (get_buf(args[4], &bsg, 'd', "segs") < 0)
