@@ -49,6 +49,27 @@ get_buf(PyObject *obj, Py_buffer *view, char kind, const char *name)
     return 0;
 }
 
+static void
+release_bufs(Py_buffer *views, int n)
+{
+    for (int i = 0; i < n; i++)
+        PyBuffer_Release(&views[i]);
+}
+
+/* get_buf for args[0..n-1] into views[0..n-1], kinds[i] and names[i] each; all or none */
+static int
+get_bufs(PyObject *const *args, Py_buffer *views, const char *kinds, const char *const *names,
+         int n)
+{
+    for (int i = 0; i < n; i++) {
+        if (get_buf(args[i], &views[i], kinds[i], names[i]) < 0) {
+            release_bufs(views, i);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 static int
 div_zero(void)
 {
@@ -125,18 +146,11 @@ native_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         PyErr_SetString(PyExc_TypeError, "walk(): segs and rims must be lists");
         return NULL;
     }
-    Py_buffer bl, bcx, bcy;
-    if (get_buf(args[0], &bl, 'd', "lens") < 0)
+    static const char *const walk_names[] = {"lens", "cx", "cy"};
+    Py_buffer views[3];
+    if (get_bufs(args, views, "dqq", walk_names, 3) < 0)
         return NULL;
-    if (get_buf(args[1], &bcx, 'q', "cx") < 0) {
-        PyBuffer_Release(&bl);
-        return NULL;
-    }
-    if (get_buf(args[2], &bcy, 'q', "cy") < 0) {
-        PyBuffer_Release(&bl);
-        PyBuffer_Release(&bcx);
-        return NULL;
-    }
+    Py_buffer bl = views[0], bcx = views[1], bcy = views[2];
     PyObject *result = NULL;
     Py_ssize_t n = bl.len / 8;
     if (i0 < 0 || i1 < i0 || i1 >= n || bcx.len / 8 < n || bcy.len / 8 < n) {
@@ -233,9 +247,7 @@ native_walk(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     result = Py_BuildValue("(ddLL)", ux, uy, bx, by);
 done:
-    PyBuffer_Release(&bl);
-    PyBuffer_Release(&bcx);
-    PyBuffer_Release(&bcy);
+    release_bufs(views, 3);
     return result;
 }
 
@@ -456,30 +468,13 @@ native_rotations(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     if (!eye && floats_of(args[14], m0, 9, "m0") < 0)
         return NULL;
-    Py_buffer bq, bcx, bcy, bmv, bsg, bbl, bjb;
-    int got = 0;
+    static const char *const rot_names[] = {"q", "cx", "cy", "moving", "segs", "bl", "jobs"};
+    Py_buffer views[7];
     PyObject *result = NULL;
-    if (get_buf(args[0], &bq, 'D', "q") < 0)
-        goto done;
-    got = 1;
-    if (get_buf(args[1], &bcx, 'q', "cx") < 0)
-        goto done;
-    got = 2;
-    if (get_buf(args[2], &bcy, 'q', "cy") < 0)
-        goto done;
-    got = 3;
-    if (get_buf(args[3], &bmv, '?', "moving") < 0)
-        goto done;
-    got = 4;
-    if (get_buf(args[4], &bsg, 'd', "segs") < 0)
-        goto done;
-    got = 5;
-    if (get_buf(args[5], &bbl, 'd', "bl") < 0)
-        goto done;
-    got = 6;
-    if (get_buf(args[6], &bjb, 'q', "jobs") < 0)
-        goto done;
-    got = 7;
+    if (get_bufs(args, views, "Dqq?ddq", rot_names, 7) < 0)
+        return NULL;
+    Py_buffer bq = views[0], bcx = views[1], bcy = views[2], bmv = views[3], bsg = views[4],
+              bbl = views[5], bjb = views[6];
     {
         double *q = (double *)bq.buf;
         const int64_t *cx = (const int64_t *)bcx.buf, *cy = (const int64_t *)bcy.buf;
@@ -581,13 +576,7 @@ native_rotations(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     result = Py_None;
     Py_INCREF(result);
 done:
-    if (got >= 1) PyBuffer_Release(&bq);
-    if (got >= 2) PyBuffer_Release(&bcx);
-    if (got >= 3) PyBuffer_Release(&bcy);
-    if (got >= 4) PyBuffer_Release(&bmv);
-    if (got >= 5) PyBuffer_Release(&bsg);
-    if (got >= 6) PyBuffer_Release(&bbl);
-    if (got >= 7) PyBuffer_Release(&bjb);
+    release_bufs(views, 7);
     return result;
 }
 
