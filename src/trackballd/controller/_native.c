@@ -291,6 +291,37 @@ tuple_of(const double *v, Py_ssize_t n)
     return t;
 }
 
+/* The drag's rotation to the sphere vector v (the arcball's [v.z, -v.y, v.x, 0] from the
+ * anchor at the centre, or the trackball's half-way normalised form), its vector part
+ * turned by the frame m, times b: commit_chain's and _free_quats' common steps, in their
+ * order of operations. A trackball's norm cannot be 0 for v on the unit sphere (z >= 0). */
+static inline void
+rotate(double vx, double vy, double vz, int trackball, const double *m, const double *b,
+       double *o)
+{
+    double mw, mx, my;
+    if (trackball) {
+        double hz = vz + 1.0;
+        double n = 1.0 / sqrt(vx * vx + vy * vy + hz * hz);
+        mw = hz * n;
+        mx = -vy * n;
+        my = vx * n;
+    }
+    else {
+        mw = vz;
+        mx = -vy;
+        my = vx;
+    }
+    double wx = m[0] * mx + m[1] * my;
+    double wy = m[3] * mx + m[4] * my;
+    double wz = m[6] * mx + m[7] * my;
+    double bw = b[0], bx = b[1], by = b[2], bz = b[3];
+    o[0] = mw * bw - wx * bx - wy * by - wz * bz;
+    o[1] = mw * bx + bw * wx + wy * bz - wz * by;
+    o[2] = mw * by + bw * wy + wz * bx - wx * bz;
+    o[3] = mw * bz + bw * wz + wx * by - wy * bx;
+}
+
 /* The loop of batch.commit_chain: commit(rims, b, m9, radius, hyper, trackball, eye)
  * -> (bs, b, m9); see there. */
 static PyObject *
@@ -325,7 +356,6 @@ native_commit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         Py_DECREF(rims);
         return NULL;
     }
-    double m0 = m[0], m1 = m[1], m3 = m[3], m4 = m[4], m6 = m[6], m7 = m[7];
     double bw = bq[0], bx = bq[1], by = bq[2], bz = bq[3];
     double r2 = radius * radius;
     Py_ssize_t w = 0;
@@ -361,31 +391,9 @@ native_commit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
             vy = ry * rr;
             vz = 0.0;
         }
-        double mw, mx, my;
-        if (trackball) {
-            double hz = vz + 1.0;
-            double d = sqrt(vx * vx + vy * vy + hz * hz);
-            if (d == 0.0) {
-                div_zero();
-                goto fail;
-            }
-            double n = 1.0 / d;
-            mw = hz * n;
-            mx = -vy * n;
-            my = vx * n;
-        }
-        else {
-            mw = vz;
-            mx = -vy;
-            my = vx;
-        }
-        double wx = m0 * mx + m1 * my;
-        double wy = m3 * mx + m4 * my;
-        double wz = m6 * mx + m7 * my;
-        double qw = mw * bw - wx * bx - wy * by - wz * bz;
-        double qx = mw * bx + bw * wx + wy * bz - wz * by;
-        double qy = mw * by + bw * wy + wz * bx - wx * bz;
-        double qz = mw * bz + bw * wz + wx * by - wy * bx;
+        double bnow[4] = {bw, bx, by, bz}, qq[4];
+        rotate(vx, vy, vz, trackball, m, bnow, qq);
+        double qw = qq[0], qx = qq[1], qy = qq[2], qz = qq[3];
         double d = sqrt(qw * qw + qx * qx + qy * qy + qz * qz);
         if (d == 0.0) {
             div_zero();
@@ -408,12 +416,6 @@ native_commit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
             m[6] = s * (2.0 * (bx * bz - bw * by));
             m[7] = s * (2.0 * (by * bz + bw * bx));
             m[8] = s * (1.0 - 2.0 * (bx * bx + by * by));
-            m0 = m[0];
-            m1 = m[1];
-            m3 = m[3];
-            m4 = m[4];
-            m6 = m[6];
-            m7 = m[7];
             memcpy(row + 4, m, sizeof m);
         }
         for (Py_ssize_t c = 0; c < per; c++) {
@@ -510,7 +512,6 @@ native_rotations(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
                     goto done;
                 }
                 const double *be = bl + w * (boff + e);
-                double bw = be[0], bx = be[1], by = be[2], bz = be[3];
                 const double *m = eye ? be + 4 : m0;
                 double ax = sg[0], ay = sg[1], ux = sg[2], uy = sg[3];
                 for (int64_t k = start; k < end; k++) {
@@ -537,27 +538,7 @@ native_rotations(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
                         vy = oy * inv_r;
                         vz = sqrt(r2 - rho2) * inv_r;
                     }
-                    double mw, mx, my;
-                    if (trackball) {
-                        double hz = vz + 1.0;
-                        double nn = 1.0 / sqrt(vx * vx + vy * vy + hz * hz);
-                        mw = hz * nn;
-                        mx = -vy * nn;
-                        my = vx * nn;
-                    }
-                    else {
-                        mw = vz;
-                        mx = -vy;
-                        my = vx;
-                    }
-                    double wx = m[0] * mx + m[1] * my;
-                    double wy = m[3] * mx + m[4] * my;
-                    double wz = m[6] * mx + m[7] * my;
-                    double *o = q + 4 * row++;
-                    o[0] = mw * bw - wx * bx - wy * by - wz * bz;
-                    o[1] = mw * bx + bw * wx + wy * bz - wz * by;
-                    o[2] = mw * by + bw * wy + wz * bx - wx * bz;
-                    o[3] = mw * bz + bw * wz + wx * by - wy * bx;
+                    rotate(vx, vy, vz, trackball, m, be, q + 4 * row++);
                 }
             }
             if (row != r1) {
