@@ -17,7 +17,7 @@ $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
-$(STAMP): pyproject.toml setup.py src/trackballd/controller/_native.c src/trackballd/stream/_wire.c | $(VENV)/bin/python
+$(STAMP): pyproject.toml setup.py src/trackballd/controller/_native.c src/trackballd/stream/_wire.c src/trackballd/_cext.h | $(VENV)/bin/python
 	$(PY) -m pip install -q -e '.[test,lint,bench]'
 	touch $(STAMP)
 

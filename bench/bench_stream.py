@@ -94,10 +94,10 @@ def _client_main(mode: str, path: str, out: str) -> None:
 
 
 # ----- producer ---------------------------------------------------------------------------
-def _produce(rate: int, emit, stop_at: float) -> int:
-    """Tick at `rate` until `stop_at`; `emit(list of (seq, tick_ns))` per wakeup."""
+def _produce(rate: int, emit, stop_at: float, seq: int = 0) -> int:
+    """Tick at `rate` until `stop_at`; `emit(list of (seq, tick_ns))` per wakeup. The
+    ticks are numbered on from `seq`; the last one's number is returned."""
     period = 1.0 / rate
-    seq = 0
     nxt = time.monotonic()
     while True:
         now = time.monotonic()
@@ -308,7 +308,20 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
         proc = _spawn_client("server", path, out)
         asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
         ident = RigTForm()
+        if srv_mod.PUBLISH_IN_C:
+            # publish_pose_now's usual case (encode, checks, the write) is one C method
+            # call: stamped around, as the write is otherwise.
+            c_method = PoseServer.publish_pose_now
 
+            def publish(pose: Pose, superseded: int = 0) -> None:
+                t0 = now()
+                c_method(server, pose, superseded)
+                t1 = now()
+                st = stamps.get(pose.seq)
+                if st is not None and len(st) == 2:
+                    st += [t0, t1]
+
+            server.publish_pose_now = publish  # type: ignore[method-assign]
         emit = _direct_emit(server, ident)
 
         def publish_now(batch: list[tuple[int, int]]) -> None:
@@ -333,9 +346,19 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
     a = np.array([[*st, int(r[3]), int(r[2])] for r, st in full], dtype=np.int64)
     stages = [
         ("direct: tick -> the publisher called (the bench stamps the batch)", 0, 1),
-        ("direct: the bench builds the Pose; publish_now: lock, encode, checks", 1, 2),
-        ("direct: os.write (may include the client's wakeup)", 2, 3),
-        ("direct: os.write returned -> client's recv returned (kernel, client wakeup)", 3, 4),
+        *(
+            [
+                ("direct: the bench builds the Pose", 1, 2),
+                ("direct: publish_pose_now in C: lock, encode, checks, os.write", 2, 3),
+                ("direct: C returned -> client's recv returned (kernel, client wakeup)", 3, 4),
+            ]
+            if srv_mod.PUBLISH_IN_C
+            else [
+                ("direct: the bench builds the Pose; publish_now: lock, encode, checks", 1, 2),
+                ("direct: os.write (may include the client's wakeup)", 2, 3),
+                ("direct: os.write returned -> client's recv returned (kernel, wakeup)", 3, 4),
+            ]
+        ),
         ("direct: client: decode the frame, hand the pose out", 4, 5),
         ("direct: total, tick -> pose in the client's hand", 0, 5),
     ]
@@ -387,6 +410,128 @@ def _trim(rows: np.ndarray, n: int, rate: int) -> np.ndarray:
 
 
 REPEATS = 5
+
+# Pooled slices, as bench_daemon's: each peer set up once, then driven in short slices
+# taken in turn, many times over, every slice's samples pooled per peer. A VM stall or a
+# slow minute then falls on a slice of each peer alike, where a whole run of one peer
+# takes it alone (the relay's own p50 moves 13-25 us run to run here).
+POOL_S = 0.25
+POOL_ROUNDS = 16  # after one round left out (warm-up)
+POOL_SETTLE_S = 0.02  # each slice's first ticks, left out alike
+
+
+class _Peer:
+    """One side of the pooled comparison: its client process and its producer's emit."""
+
+    def __init__(self, name: str, emit: Callable[[list[tuple[int, int]]], None]) -> None:
+        self.name = name
+        self.emit = emit
+        self.seq = 0
+        self.windows: list[tuple[int, int]] = []  # counted ticks: [start, end) ns
+        self.finish: Callable[[], np.ndarray] = lambda: np.zeros((0, 3), np.int64)
+
+    def slice(self, rate: int, counted: bool) -> None:
+        start = time.monotonic_ns()
+        self.seq = _produce(rate, self.emit, time.monotonic() + POOL_S, self.seq)
+        if counted:
+            self.windows.append((start + int(POOL_SETTLE_S * 1e9), time.monotonic_ns()))
+
+    def latencies(self) -> np.ndarray:
+        """tick -> pose in the client's hand (ns), for the ticks of the counted windows."""
+        rows = self.finish()
+        keep = np.zeros(len(rows), dtype=bool)
+        for a, b in self.windows:
+            keep |= (rows[:, 1] >= a) & (rows[:, 1] < b)
+        return (rows[keep, 2] - rows[keep, 1]).astype(np.int64)
+
+
+def _bare_peer(rate: int, d: str, name: str, yield_after: bool) -> _Peer:
+    """The bare relay, its client connected; `yield_after`: `os.sched_yield()` after each
+    wakeup's `sendall`s, as our direct path yields after its write."""
+    path = os.path.join(d, f"pool-{name}{rate}.sock")
+    out = os.path.join(d, f"pool-{name}{rate}.npy")
+    srv = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    srv.bind(path)
+    srv.listen(1)
+    proc = _spawn_client("bare", path, out)
+    conn, _ = srv.accept()
+    pack = _FRAME.pack
+
+    def emit(batch: list[tuple[int, int]]) -> None:
+        for seq, t_ns in batch:
+            conn.sendall(pack(0xB7, 2, 76, seq, t_ns, 0, 1, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+        if yield_after:
+            _yield()
+
+    peer = _Peer(name, emit)
+
+    def finish() -> np.ndarray:
+        conn.sendall(pack(0xB7, 2, 76, 0, 0, 0, STOP_TARGET, 0, 0, 0, 1, 0, 0, 0))
+        proc.wait(30)
+        conn.close()
+        srv.close()
+        return np.load(out)
+
+    peer.finish = finish
+    return peer
+
+
+def _direct_peer(rate: int, d: str) -> _Peer:
+    """PoseServer's direct path (the daemon's), its PoseClient connected."""
+    path = os.path.join(d, f"pool-direct{rate}.sock")
+    out = os.path.join(d, f"pool-direct{rate}.npy")
+    loop = asyncio.new_event_loop()
+    server = PoseServer(unix_path=path)
+    t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
+    t.start()
+    asyncio.run_coroutine_threadsafe(server.start(), loop).result(10)
+    proc = _spawn_client("server", path, out)
+    asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
+    ident = RigTForm()
+    peer = _Peer("direct", _direct_emit(server, ident))
+
+    def finish() -> np.ndarray:
+        stop = Pose(peer.seq + 1, 0, "bench", STOP_TARGET, ident)
+        loop.call_soon_threadsafe(server.publish, stop)
+        proc.wait(30)
+        asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
+        loop.call_soon_threadsafe(loop.stop)
+        t.join(10)
+        loop.close()
+        return np.load(out)[:, :3]
+
+    peer.finish = finish
+    return peer
+
+
+def pooled(d: str) -> list[list[str]]:
+    """The direct path against the bare relay, and against the relay that yields after
+    its write as ours does, in pooled slices (POOL_ROUNDS rounds, the order turning)."""
+    out = []
+    for rate in RATES:
+        peers = [
+            _bare_peer(rate, d, "bare", False),
+            _bare_peer(rate, d, "bare-yield", True),
+            _direct_peer(rate, d),
+        ]
+        for r in range(POOL_ROUNDS + 1):
+            for p in peers if r % 2 == 0 else peers[::-1]:
+                p.slice(rate, counted=r > 0)
+        lat = {p.name: p.latencies() for p in peers}
+        b50, b99 = _pcts(lat["bare"])
+        y50, y99 = _pcts(lat["bare-yield"])
+        d50, d99 = _pcts(lat["direct"])
+        out.append(
+            [
+                f"{rate} Hz",
+                f"{b50:.1f} / {b99:.1f} ({len(lat['bare'])})",
+                f"{y50:.1f} / {y99:.1f} ({len(lat['bare-yield'])})",
+                f"{d50:.1f} / {d99:.1f} ({len(lat['direct'])})",
+                f"{d50 / b50:.2f}x / {d99 / b99:.2f}x",
+                f"{d50 / y50:.2f}x / {d99 / y99:.2f}x",
+            ]
+        )
+    return out
 
 
 def repeats(d: str) -> list[list[str]]:
@@ -496,6 +641,7 @@ def run() -> str:
                 ],
             ]
         again = repeats(d)
+        pool = pooled(d)
         breakdown = [
             row
             for rate in RATES
@@ -524,6 +670,28 @@ def run() -> str:
         table(
             ["rate", "runs", "median p50 ratio", "median p99 ratio", "pooled p50 / p99"],
             again,
+        ),
+    ]
+    lines += [
+        "\n### Pooled slices\n",
+        "The direct path (the daemon's) against the bare relay, and against the relay "
+        "that calls `os.sched_yield()` after its `sendall`s as ours does after its write "
+        "(a stronger peer: the yield lets the client, woken onto this CPU, run at once). "
+        f"Each peer set up once, then driven in {POOL_S:g} s slices taken in turn, "
+        f"{POOL_ROUNDS} rounds after one left out (the order turning each round), each "
+        f"slice's first {POOL_SETTLE_S * 1e3:.0f} ms left out alike, every slice's samples "
+        "pooled per peer: a slow minute of the VM falls on each peer alike. p50 / p99 us "
+        "(samples).\n",
+        table(
+            [
+                "rate",
+                "bare relay",
+                "relay + sched_yield",
+                "ours, direct",
+                "ours / relay p50 / p99",
+                "ours / yielding relay p50 / p99",
+            ],
+            pool,
         ),
     ]
     lines += [

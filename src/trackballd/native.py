@@ -1,5 +1,6 @@
 """The project's optional C extensions, loaded in one way: controller/_native.c (the
-batch path's loops) and stream/_wire.c (the stream client's per-pose decode).
+batch path's loops and `new_pose`) and stream/_wire.c (the stream client's per-pose
+decode and the publisher's `publish_pose_now`).
 
 Each is the Python code beside it, to the bit, built by setup.py when a C compiler and
 Python's headers are there; without them, or with TRACKBALLD_NATIVE=0 (benchmarks

@@ -355,3 +355,39 @@ def test_walk_counts_rim_points_already_in_the_list():
         got.append((segs, rims))
     assert bits(got[1][0]) == bits(got[0][0]) and bits(got[1][1]) == bits(got[0][1])
     assert got[0][0][11] == 2 + 1  # the first crossing's one rim point, after the two
+
+
+# ----- new_pose ----------------------------------------------------------------------------
+
+
+@needs_native
+def test_new_pose_is_the_c_one_and_builds_the_pythons_pose():
+    from trackballd.controller import pose as pose_mod
+    from trackballd.geometry import RigTForm
+
+    assert pose_mod.new_pose is not pose_mod.py_new_pose
+    rbt = RigTForm()
+    for args in ((1, 2, "dev", 3, rbt), (2**64 - 1, -(2**63), "", 0, rbt), (0, 0, "x", 7, None)):
+        got, want = pose_mod.new_pose(*args), pose_mod.py_new_pose(*args)
+        assert type(got) is type(want) is pose_mod.Pose
+        assert got == want and hash(got) == hash(want)
+        fields = ("seq", "t_ns", "device_id", "target", "rbt")
+        # the very objects given
+        assert all(getattr(got, f) is a for f, a in zip(fields, args, strict=True))
+    with pytest.raises(Exception, match="cannot assign"):
+        got.seq = 5  # frozen, as the dataclass's own
+    with pytest.raises(TypeError, match="5 arguments"):
+        pose_mod.new_pose(1, 2, "d", 3)
+
+
+@needs_native
+def test_new_pose_leaks_nothing():
+    from trackballd.controller.pose import new_pose
+
+    name, rbt = "a name of its own", (("t",), ("q",))
+    for _ in range(1000):
+        new_pose(1, 2, name, 3, rbt)
+    refs = sys.getrefcount(name), sys.getrefcount(rbt)
+    for _ in range(20_000):
+        new_pose(1, 2, name, 3, rbt)
+    assert (sys.getrefcount(name), sys.getrefcount(rbt)) == refs

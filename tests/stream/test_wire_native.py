@@ -36,7 +36,7 @@ def test_built_where_a_compiler_is():
         pytest.skip("no C compiler here: the Python decode runs")
     if not Path(sysconfig.get_paths()["include"], "Python.h").exists():
         pytest.skip("no Python.h here: the Python decode runs")
-    assert load("trackballd.stream._wire", 1) is not None
+    assert load("trackballd.stream._wire", 2) is not None
     assert P.lone_pose is not PY and client_mod._lone_pose is P.lone_pose
 
 

@@ -11,15 +11,17 @@
  *
  * Why C at all: each crossing re-anchors from the last one's remainder and each commit
  * normalises the product of the one before, so neither loop vectorises without changing
- * the rounding; in Python they were ~2.7 us a crossing, ~0.23 s of an hour's replay. */
+ * the rounding; in Python they were ~2.7 us a crossing, ~0.23 s of an hour's replay.
+ *
+ * And `new_pose` (pose.new_pose, the Pose every path builds): at 1 kHz its six Python
+ * calls were ~2 us of each pose's way to the stream with the caches cold. */
 
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "../_cext.h"
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
 
-#define NATIVE_VERSION 2
+#define NATIVE_VERSION 3
 
 /* A contiguous buffer of one kind: 'd' float64, 'q' int64 ('l' or 'q'), '?' bool; 'D' is
  * a writable float64 one. */
@@ -274,23 +276,6 @@ floats_of(PyObject *seq, double *out, Py_ssize_t n, const char *name)
     return 0;
 }
 
-static PyObject *
-tuple_of(const double *v, Py_ssize_t n)
-{
-    PyObject *t = PyTuple_New(n);
-    if (t == NULL)
-        return NULL;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        PyObject *o = PyFloat_FromDouble(v[i]);
-        if (o == NULL) {
-            Py_DECREF(t);
-            return NULL;
-        }
-        PyTuple_SET_ITEM(t, i, o);
-    }
-    return t;
-}
-
 /* The drag's rotation to the sphere vector v (the arcball's [v.z, -v.y, v.x, 0] from the
  * anchor at the centre, or the trackball's half-way normalised form), its vector part
  * turned by the frame m, times b: commit_chain's and _free_quats' common steps, in their
@@ -427,7 +412,7 @@ native_commit(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     Py_DECREF(rims);
     double bq2[4] = {bw, bx, by, bz};
-    PyObject *tb = tuple_of(bq2, 4), *tm = tuple_of(m, 9);
+    PyObject *tb = floats_tuple(&PyTuple_Type, bq2, 4), *tm = floats_tuple(&PyTuple_Type, m, 9);
     if (tb == NULL || tm == NULL) {
         Py_XDECREF(tb);
         Py_XDECREF(tm);
@@ -561,6 +546,49 @@ done:
     return result;
 }
 
+/* ----- new_pose ------------------------------------------------------------------- */
+
+static PyTypeObject *pose_type;
+static const char *const pose_slots[] = {"seq", "t_ns", "device_id", "target", "rbt"};
+static Py_ssize_t pose_off[5];
+
+/* setup_pose(Pose): the type new_pose builds (once, at import) */
+static PyObject *
+native_setup_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 1 || !PyType_Check(args[0])) {
+        PyErr_SetString(PyExc_TypeError, "setup_pose(Pose) takes one type");
+        return NULL;
+    }
+    if (slot_offsets((PyTypeObject *)args[0], pose_slots, 5, pose_off) < 0)
+        return NULL;
+    Py_INCREF(args[0]);
+    Py_XSETREF(pose_type, (PyTypeObject *)args[0]);
+    Py_RETURN_NONE;
+}
+
+/* new_pose(seq, t_ns, device_id, target, rbt): pose.new_pose, the same object */
+static PyObject *
+native_new_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 5) {
+        PyErr_Format(PyExc_TypeError, "new_pose() takes 5 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    if (pose_type == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "new_pose(): setup_pose() was not called");
+        return NULL;
+    }
+    PyObject *values[5];
+    for (int i = 0; i < 5; i++) {
+        values[i] = args[i];
+        Py_INCREF(values[i]);
+    }
+    return new_slotted(pose_type, pose_off, 5, values);
+}
+
 static PyMethodDef methods[] = {
     {"walk", (PyCFunction)(void (*)(void))native_walk, METH_FASTCALL,
      "The crossing search and rim walk of batch._crossings (batch._walk's loop)."},
@@ -568,12 +596,16 @@ static PyMethodDef methods[] = {
      "The commits of batch.commit_chain: commit(rims, b, m9, radius, hyper, trackball, eye)."},
     {"rotations", (PyCFunction)(void (*)(void))native_rotations, METH_FASTCALL,
      "The free drags' rotations of batch._free_group, into q."},
+    {"setup_pose", (PyCFunction)(void (*)(void))native_setup_pose, METH_FASTCALL,
+     "setup_pose(Pose): the type new_pose builds."},
+    {"new_pose", (PyCFunction)(void (*)(void))native_new_pose, METH_FASTCALL,
+     "new_pose(seq, t_ns, device_id, target, rbt): pose.new_pose, in C."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "trackballd.controller._native",
-    "The batch path's sequential loops in C (batch._walk and batch.commit_chain).", -1,
+    "The batch path's sequential loops in C, and new_pose (see controller/_native.c).", -1,
     methods, NULL, NULL, NULL, NULL,
 };
 

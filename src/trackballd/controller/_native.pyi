@@ -1,5 +1,6 @@
-# Types of controller/_native.c (the batch path's sequential loops in C); see batch.py.
+# Types of controller/_native.c (the batch path's loops and new_pose in C); see batch.py, pose.py.
 from collections.abc import Sequence
+from typing import Any
 
 VERSION: int
 
@@ -53,3 +54,5 @@ def rotations(
     m0: Sequence[float],
     /,
 ) -> None: ...
+def setup_pose(pose: type, /) -> None: ...
+def new_pose(seq: int, t_ns: int, device_id: str, target: int, rbt: Any, /) -> Any: ...

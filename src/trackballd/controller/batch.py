@@ -66,7 +66,7 @@ def _load_native() -> Any:
     """controller/_native.c, the loops below (`_walk`, `commit_chain`, `_free_group`'s
     passes) in C, or None: they run in Python and numpy (the same poses, to the bit,
     ~0.3 s more CPU an hour of replay). See trackballd/native.py."""
-    return load_native("trackballd.controller._native", 2)
+    return load_native("trackballd.controller._native", 3)
 
 
 _native: Any = _load_native()

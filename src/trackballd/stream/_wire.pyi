@@ -1,7 +1,8 @@
-# Types of stream/_wire.c (the stream client's per-pose decode in C); see protocol.py.
+# Types of stream/_wire.c (the stream's per-pose steps in C); see protocol.py, server.py.
 from typing import Any
 
 VERSION: int
 
 def setup(pose: type, rigtform: type, quat: type, /) -> None: ...
 def lone_pose(conn: Any, data: bytes | bytearray | memoryview, n: int, /) -> Any: ...
+def publisher(server: type, client: type, python_method: Any, /) -> Any: ...

@@ -960,8 +960,9 @@ class ClientConnection:
 
 
 def _load_wire() -> Any:
-    """stream/_wire.c, `ClientConnection.lone_pose` in C (see trackballd/native.py)."""
-    wire = load_native("trackballd.stream._wire", 1)
+    """stream/_wire.c: `ClientConnection.lone_pose` in C, and the publisher's usual write
+    (server.py's `publish_pose_now`); see trackballd/native.py."""
+    wire = load_native("trackballd.stream._wire", 2)
     if wire is not None:
         wire.setup(Pose, RigTForm, Quat)
     return wire

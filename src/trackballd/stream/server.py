@@ -1006,3 +1006,25 @@ def _clear_stale_socket(path: str) -> None:
     raise ProtocolError(
         f"another trackballd server is listening on {path}; stop it or use --socket PATH"
     )
+
+
+PY_PUBLISH_POSE_NOW = PoseServer.publish_pose_now  # the Python method, whichever runs
+
+
+def _install_publisher() -> bool:
+    """With stream/_wire.c built, `PoseServer.publish_pose_now` is its C method: the lock,
+    the closed check and the usual case there (the Python's inline path, line for line),
+    any other case passed on unchanged to the Python method above, which stays the
+    fallback and the oracle (tests/stream/test_publish_native.py). A method, not a call
+    from the Python one: at 1 kHz that frame and its `with` were ~2 us of the pose's way
+    with the caches cold (docs/performance.md, the live path's eighth round)."""
+    wire = P._wire
+    if wire is None:
+        return False
+    PoseServer.publish_pose_now = wire.publisher(  # type: ignore[method-assign]
+        PoseServer, _Client, PY_PUBLISH_POSE_NOW
+    )
+    return True
+
+
+PUBLISH_IN_C = _install_publisher()
