@@ -21,11 +21,17 @@ publish -> receive (stamped on the loop just before `publish`), tick ->
 receive (including the thread hand-off), and the bare relay's tick ->
 receive, with p50 / p99 and the ratio to the bare relay. This VM stalls now
 and then, so only the ratio is comparable across runs.
+
+Then the direct path again: runs again (each beside its own relay run), and pooled
+slices (every peer set up once and driven in short slices in turn, their samples
+pooled), where a second relay joins, one that yields after its `sendall`s as ours does
+after its write, and our direct path with its producer's steps in Python (the C's A/B).
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import socket
 import struct
@@ -35,14 +41,16 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from bench.common import table
 from trackballd.controller import Pose
-from trackballd.controller.pose import new_pose
+from trackballd.controller.pose import new_pose, py_new_pose
 from trackballd.geometry import RigTForm
+from trackballd.stream import server as srv_mod
 from trackballd.stream.client import PoseClient
 from trackballd.stream.server import PoseServer
 
@@ -144,23 +152,29 @@ def _run_bare(rate: int, d: str) -> np.ndarray:
     return np.load(out)
 
 
-def _direct_emit(server: PoseServer, ident: RigTForm) -> Callable[[list[tuple[int, int]]], None]:
+def _direct_emit(
+    server: PoseServer, ident: RigTForm, python: bool = False
+) -> Callable[[list[tuple[int, int]]], None]:
     """As the daemon's device thread publishes: one pose (the usual wakeup) with
     `publish_pose_now`, several with `publish_now`; poses built as the pipeline builds
     them (`new_pose`, not the dataclass __init__), then `os.sched_yield()`, as the daemon
     does after its write (the write's sync wakeup puts the client on this CPU, to run when
     the writer sleeps, as the bare relay's producer does right after its `sendall`). The
     producer calls this directly, as the relay's calls its `sendall` loop: no wrapper of
-    the bench's in between."""
-    publish_pose_now = server.publish_pose_now
+    the bench's in between. `python`: `publish_pose_now` and `new_pose` as their Python
+    (server.PY_PUBLISH_POSE_NOW, pose.py_new_pose), for the C's A/B."""
+    publish_pose_now = (
+        partial(srv_mod.PY_PUBLISH_POSE_NOW, server) if python else server.publish_pose_now
+    )
+    make = py_new_pose if python else new_pose
 
     def emit(batch: list[tuple[int, int]]) -> None:
         if len(batch) == 1:
             seq, tick_ns = batch[0]
-            publish_pose_now(new_pose(seq, tick_ns, "bench", 1, ident))
+            publish_pose_now(make(seq, tick_ns, "bench", 1, ident))
         else:
             server.publish_now(
-                [(new_pose(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
+                [(make(seq, tick_ns, "bench", 1, ident), 0) for seq, tick_ns in batch]
             )
         _yield()
 
@@ -207,7 +221,6 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
 def _run_instrumented(rate: int, d: str) -> list[list[str]]:
     """The PoseServer path again with a stamp at each stage, per pose (bench-only: the
     stamps cost ~1 us each, so these rows are a breakdown, not the headline figures)."""
-    from trackballd.stream import server as srv_mod
 
     stamps: dict[int, list[int]] = {}  # seq -> [tick, publish start, publish end, write s, e]
     orig_flush = srv_mod._Client._flush
@@ -279,7 +292,6 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
 
 def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
     """The publish_now path (the daemon's direct one) again, stamped at each stage."""
-    from trackballd.stream import server as srv_mod
 
     stamps: dict[int, list[int]] = {}  # seq -> [tick, publish_now in, write in, write out]
     orig_write = srv_mod._write
@@ -476,10 +488,12 @@ def _bare_peer(rate: int, d: str, name: str, yield_after: bool) -> _Peer:
     return peer
 
 
-def _direct_peer(rate: int, d: str) -> _Peer:
-    """PoseServer's direct path (the daemon's), its PoseClient connected."""
-    path = os.path.join(d, f"pool-direct{rate}.sock")
-    out = os.path.join(d, f"pool-direct{rate}.npy")
+def _direct_peer(rate: int, d: str, python: bool = False) -> _Peer:
+    """PoseServer's direct path (the daemon's), its PoseClient connected; `python`: its
+    producer's steps in Python (`_direct_emit`)."""
+    name = "direct-python" if python else "direct"
+    path = os.path.join(d, f"pool-{name}{rate}.sock")
+    out = os.path.join(d, f"pool-{name}{rate}.npy")
     loop = asyncio.new_event_loop()
     server = PoseServer(unix_path=path)
     t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
@@ -488,7 +502,7 @@ def _direct_peer(rate: int, d: str) -> _Peer:
     proc = _spawn_client("server", path, out)
     asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
     ident = RigTForm()
-    peer = _Peer("direct", _direct_emit(server, ident))
+    peer = _Peer(name, _direct_emit(server, ident, python))
 
     def finish() -> np.ndarray:
         stop = Pose(peer.seq + 1, 0, "bench", STOP_TARGET, ident)
@@ -514,6 +528,8 @@ def pooled(d: str) -> list[list[str]]:
             _bare_peer(rate, d, "bare-yield", True),
             _direct_peer(rate, d),
         ]
+        if srv_mod.PUBLISH_IN_C:  # else "direct" is the Python already
+            peers.append(_direct_peer(rate, d, python=True))
         for r in range(POOL_ROUNDS + 1):
             for p in peers if r % 2 == 0 else peers[::-1]:
                 p.slice(rate, counted=r > 0)
@@ -521,6 +537,8 @@ def pooled(d: str) -> list[list[str]]:
         b50, b99 = _pcts(lat["bare"])
         y50, y99 = _pcts(lat["bare-yield"])
         d50, d99 = _pcts(lat["direct"])
+        py = lat.get("direct-python")
+        p50, p99 = _pcts(py) if py is not None else (math.nan, math.nan)
         out.append(
             [
                 f"{rate} Hz",
@@ -529,6 +547,7 @@ def pooled(d: str) -> list[list[str]]:
                 f"{d50:.1f} / {d99:.1f} ({len(lat['direct'])})",
                 f"{d50 / b50:.2f}x / {d99 / b99:.2f}x",
                 f"{d50 / y50:.2f}x / {d99 / y99:.2f}x",
+                "-" if py is None else f"{p50:.1f} / {p99:.1f}: {p50 / b50:.2f}x, {p50 / y50:.2f}x",
             ]
         )
     return out
@@ -681,7 +700,9 @@ def run() -> str:
         f"{POOL_ROUNDS} rounds after one left out (the order turning each round), each "
         f"slice's first {POOL_SETTLE_S * 1e3:.0f} ms left out alike, every slice's samples "
         "pooled per peer: a slow minute of the VM falls on each peer alike. p50 / p99 us "
-        "(samples).\n",
+        "(samples). The last column is our direct path again with its producer's two steps "
+        "in their Python (`PY_PUBLISH_POSE_NOW`, `py_new_pose`), as without stream/_wire.c "
+        "and controller/_native.c (the client's decode stays in C).\n",
         table(
             [
                 "rate",
@@ -690,6 +711,7 @@ def run() -> str:
                 "ours, direct",
                 "ours / relay p50 / p99",
                 "ours / yielding relay p50 / p99",
+                "ours, producer in Python: p50 / p99, p50 / each relay's",
             ],
             pool,
         ),
