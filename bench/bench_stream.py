@@ -131,25 +131,10 @@ def _spawn_client(mode: str, path: str, out: str) -> subprocess.Popen[bytes]:
 
 
 def _run_bare(rate: int, d: str) -> np.ndarray:
-    path = os.path.join(d, f"bare{rate}.sock")
-    out = os.path.join(d, f"bare{rate}.npy")
-    srv = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    srv.bind(path)
-    srv.listen(1)
-    proc = _spawn_client("bare", path, out)
-    conn, _ = srv.accept()
-    pack = _FRAME.pack
-
-    def emit(batch: list[tuple[int, int]]) -> None:
-        for seq, t_ns in batch:
-            conn.sendall(pack(0xB7, 2, 76, seq, t_ns, 0, 1, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
-
-    _produce(rate, emit, time.monotonic() + DURATION_S)
-    conn.sendall(pack(0xB7, 2, 76, 0, 0, 0, STOP_TARGET, 0, 0, 0, 1, 0, 0, 0))
-    proc.wait(30)
-    conn.close()
-    srv.close()
-    return np.load(out)
+    """One run of the bare relay: (seq, tick ns, receive ns) per message."""
+    peer = _bare_peer(rate, d, "bare", yield_after=False)
+    peer.seq = _produce(rate, peer.emit, time.monotonic() + DURATION_S)
+    return peer.finish()
 
 
 def _direct_emit(
@@ -460,8 +445,8 @@ class _Peer:
 def _bare_peer(rate: int, d: str, name: str, yield_after: bool) -> _Peer:
     """The bare relay, its client connected; `yield_after`: `os.sched_yield()` after each
     wakeup's `sendall`s, as our direct path yields after its write."""
-    path = os.path.join(d, f"pool-{name}{rate}.sock")
-    out = os.path.join(d, f"pool-{name}{rate}.npy")
+    path = os.path.join(d, f"{name}{rate}.sock")
+    out = os.path.join(d, f"{name}{rate}.npy")
     srv = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     srv.bind(path)
     srv.listen(1)
@@ -482,6 +467,7 @@ def _bare_peer(rate: int, d: str, name: str, yield_after: bool) -> _Peer:
         proc.wait(30)
         conn.close()
         srv.close()
+        os.unlink(path)  # the next peer of this name binds it again
         return np.load(out)
 
     peer.finish = finish

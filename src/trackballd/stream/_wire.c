@@ -531,27 +531,30 @@ static struct PyModuleDef module = {
 PyMODINIT_FUNC
 PyInit__wire(void)
 {
-    s_opened = PyUnicode_InternFromString("opened");
-    s_buf = PyUnicode_InternFromString("_buf");
-    s_devices = PyUnicode_InternFromString("devices");
-    one = PyLong_FromLong(1);
-    zero = PyLong_FromLong(0);
-    s_lock = PyUnicode_InternFromString("_lock");
-    s_closed = PyUnicode_InternFromString("_closed");
-    s_acquire = PyUnicode_InternFromString("acquire");
-    s_release = PyUnicode_InternFromString("release");
-    s_dev_id = PyUnicode_InternFromString("_dev_id");
-    s_dev_idx = PyUnicode_InternFromString("_dev_idx");
-    s_open = PyUnicode_InternFromString("_open");
-    s_last_pose = PyUnicode_InternFromString("_last_pose");
-    s_last_target = PyUnicode_InternFromString("_last_target");
-    s_last_seq = PyUnicode_InternFromString("_last_seq");
-    s_published = PyUnicode_InternFromString("published");
-    s_dirty = PyUnicode_InternFromString("_dirty");
-    if (one == NULL || zero == NULL || s_lock == NULL || s_closed == NULL ||
-        s_acquire == NULL || s_release == NULL || s_opened == NULL || s_buf == NULL || s_devices == NULL || s_dev_id == NULL ||
-        s_dev_idx == NULL || s_open == NULL || s_last_pose == NULL || s_last_target == NULL ||
-        s_last_seq == NULL || s_published == NULL || s_dirty == NULL)
+    static const struct {
+        PyObject **name;
+        const char *text;
+    } strings[] = {
+        {&s_opened, "opened"},
+        {&s_buf, "_buf"},
+        {&s_devices, "devices"},
+        {&s_lock, "_lock"},
+        {&s_closed, "_closed"},
+        {&s_acquire, "acquire"},
+        {&s_release, "release"},
+        {&s_dev_id, "_dev_id"},
+        {&s_dev_idx, "_dev_idx"},
+        {&s_open, "_open"},
+        {&s_last_pose, "_last_pose"},
+        {&s_last_target, "_last_target"},
+        {&s_last_seq, "_last_seq"},
+        {&s_published, "published"},
+        {&s_dirty, "_dirty"},
+    };
+    for (size_t i = 0; i < sizeof strings / sizeof strings[0]; i++)
+        if ((*strings[i].name = PyUnicode_InternFromString(strings[i].text)) == NULL)
+            return NULL;
+    if ((one = PyLong_FromLong(1)) == NULL || (zero = PyLong_FromLong(0)) == NULL)
         return NULL;
     PyObject *m = PyModule_Create(&module);
     if (m != NULL && PyModule_AddIntConstant(m, "VERSION", WIRE_VERSION) < 0) {
