@@ -166,9 +166,11 @@ def _direct_emit(
     return emit
 
 
-def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, dict[int, int], int]:
-    path = os.path.join(d, f"srv{rate}{direct}.sock")
-    out = os.path.join(d, f"srv{rate}{direct}.npy")
+_Served = tuple[asyncio.AbstractEventLoop, PoseServer, threading.Thread, subprocess.Popen[bytes]]
+
+
+def _serve(path: str, out: str) -> _Served:
+    """A PoseServer on a loop thread of its own, one PoseClient process connected."""
     loop = asyncio.new_event_loop()
     server = PoseServer(unix_path=path)
     t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
@@ -176,6 +178,25 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
     asyncio.run_coroutine_threadsafe(server.start(), loop).result(10)
     proc = _spawn_client("server", path, out)
     asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
+    return loop, server, t, proc
+
+
+def _unserve(served: _Served, n: int) -> None:
+    """The STOP pose after seq n, the client's exit, then the server and its loop closed."""
+    loop, server, t, proc = served
+    loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, RigTForm()))
+    proc.wait(30)
+    asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
+    loop.call_soon_threadsafe(loop.stop)
+    t.join(10)
+    loop.close()
+
+
+def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, dict[int, int], int]:
+    path = os.path.join(d, f"srv{rate}{direct}.sock")
+    out = os.path.join(d, f"srv{rate}{direct}.npy")
+    served = _serve(path, out)
+    loop, server = served[0], served[1]
     published: dict[int, int] = {}  # seq -> publish ns
     ident = RigTForm()
 
@@ -194,12 +215,7 @@ def _run_server(rate: int, d: str, direct: bool = False) -> tuple[np.ndarray, di
         else (lambda b: loop.call_soon_threadsafe(publish_batch, b)),
         time.monotonic() + DURATION_S,
     )
-    loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
-    proc.wait(30)
-    asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
-    loop.call_soon_threadsafe(loop.stop)
-    t.join(10)
-    loop.close()
+    _unserve(served, n)
     return np.load(out), published, n
 
 
@@ -221,17 +237,13 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
             if st is not None and len(st) == 3:
                 st += [t0, t1]
 
-    srv_mod._Client._flush = flush  # type: ignore[method-assign]
     path = os.path.join(d, f"ins{rate}.sock")
     out = os.path.join(d, f"ins{rate}.npy")
-    loop = asyncio.new_event_loop()
-    server = PoseServer(unix_path=path)
-    t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
-    t.start()
+    served = _serve(path, out)
+    loop, server = served[0], served[1]
+    srv_mod._Client._flush = flush  # type: ignore[method-assign]
+    n = 0
     try:
-        asyncio.run_coroutine_threadsafe(server.start(), loop).result(10)
-        proc = _spawn_client("server", path, out)
-        asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
         ident = RigTForm()
 
         def publish_batch(batch: list[tuple[int, int]]) -> None:
@@ -246,14 +258,9 @@ def _run_instrumented(rate: int, d: str) -> list[list[str]]:
             lambda b: loop.call_soon_threadsafe(publish_batch, b),
             time.monotonic() + DURATION_S,
         )
-        loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
-        proc.wait(30)
-        asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
     finally:
+        _unserve(served, n)
         srv_mod._Client._flush = orig_flush  # type: ignore[method-assign]
-        loop.call_soon_threadsafe(loop.stop)
-        t.join(10)
-        loop.close()
     rows = _trim(np.load(out), n, rate)
     full = [(r, stamps[int(r[0])]) for r in rows if len(stamps.get(int(r[0]), ())) == 5]
     if not full:
@@ -293,17 +300,13 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
                     st += [t0, t1]
         return n
 
-    srv_mod._write = write  # type: ignore[assignment]
     path = os.path.join(d, f"insd{rate}.sock")
     out = os.path.join(d, f"insd{rate}.npy")
-    loop = asyncio.new_event_loop()
-    server = PoseServer(unix_path=path)
-    t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
-    t.start()
+    served = _serve(path, out)
+    server = served[1]
+    srv_mod._write = write  # type: ignore[assignment]
+    n = 0
     try:
-        asyncio.run_coroutine_threadsafe(server.start(), loop).result(10)
-        proc = _spawn_client("server", path, out)
-        asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
         ident = RigTForm()
         if srv_mod.PUBLISH_IN_C:
             # publish_pose_now's usual case (encode, checks, the write) is one C method
@@ -328,14 +331,9 @@ def _run_instrumented_direct(rate: int, d: str) -> list[list[str]]:
             emit(batch)
 
         n = _produce(rate, publish_now, time.monotonic() + DURATION_S)
-        loop.call_soon_threadsafe(server.publish, Pose(n + 1, 0, "bench", STOP_TARGET, ident))
-        proc.wait(30)
-        asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
     finally:
+        _unserve(served, n)
         srv_mod._write = orig_write
-        loop.call_soon_threadsafe(loop.stop)
-        t.join(10)
-        loop.close()
     rows = _trim(np.load(out), n, rate)
     full = [(r, stamps[int(r[0])]) for r in rows if len(stamps.get(int(r[0]), ())) == 4]
     if not full:
@@ -480,24 +478,11 @@ def _direct_peer(rate: int, d: str, python: bool = False) -> _Peer:
     name = "direct-python" if python else "direct"
     path = os.path.join(d, f"pool-{name}{rate}.sock")
     out = os.path.join(d, f"pool-{name}{rate}.npy")
-    loop = asyncio.new_event_loop()
-    server = PoseServer(unix_path=path)
-    t = threading.Thread(target=lambda: (asyncio.set_event_loop(loop), loop.run_forever()))
-    t.start()
-    asyncio.run_coroutine_threadsafe(server.start(), loop).result(10)
-    proc = _spawn_client("server", path, out)
-    asyncio.run_coroutine_threadsafe(server.wait_clients(1, 30), loop).result(35)
-    ident = RigTForm()
-    peer = _Peer(name, _direct_emit(server, ident, python))
+    served = _serve(path, out)
+    peer = _Peer(name, _direct_emit(served[1], RigTForm(), python))
 
     def finish() -> np.ndarray:
-        stop = Pose(peer.seq + 1, 0, "bench", STOP_TARGET, ident)
-        loop.call_soon_threadsafe(server.publish, stop)
-        proc.wait(30)
-        asyncio.run_coroutine_threadsafe(server.close(), loop).result(10)
-        loop.call_soon_threadsafe(loop.stop)
-        t.join(10)
-        loop.close()
+        _unserve(served, peer.seq)
         return np.load(out)[:, :3]
 
     peer.finish = finish
