@@ -399,6 +399,41 @@ def _thread_wake(rate: int) -> tuple[float, float]:
     return _pcts(np.array(lat[int(WARMUP_S * rate) :], dtype=np.int64))
 
 
+def _lock_wake(rate: int) -> tuple[float, float]:
+    """The same floor through the cheapest wakeup Python has: a thread blocked in a
+    `threading.Lock`'s acquire (a futex wait), released by the producer at each wakeup
+    (which then waits for the stamp, so every release wakes a sleeping thread). p50 /
+    p99 us."""
+    go, done = threading.Lock(), threading.Lock()
+    go.acquire()
+    done.acquire()
+    sent = [0, 1]  # [tick ns, running]
+    lat: list[int] = []
+
+    def waiter() -> None:
+        while True:
+            go.acquire()
+            t = time.monotonic_ns()
+            if not sent[1]:
+                return
+            lat.append(t - sent[0])
+            done.release()
+
+    th = threading.Thread(target=waiter)
+    th.start()
+
+    def emit(batch: list[tuple[int, int]]) -> None:
+        sent[0] = batch[-1][1]
+        go.release()
+        done.acquire()
+
+    _produce(rate, emit, time.monotonic() + DURATION_S)
+    sent[1] = 0
+    go.release()
+    th.join(10)
+    return _pcts(np.array(lat[int(WARMUP_S * rate) :], dtype=np.int64))
+
+
 def _trim(rows: np.ndarray, n: int, rate: int) -> np.ndarray:
     skip = int(WARMUP_S * rate)
     return rows[(rows[:, 0] > skip) & (rows[:, 0] <= n)]
@@ -626,6 +661,13 @@ def run() -> str:
                     f"{rate} Hz",
                     "  floor: thread -> thread wakeup (pipe os.write -> blocked os.read)",
                     *(f"{x:.1f}" for x in _thread_wake(rate)),
+                    "",
+                    "",
+                ],
+                [
+                    f"{rate} Hz",
+                    "  floor: thread -> thread wakeup (a lock's release -> blocked acquire)",
+                    *(f"{x:.1f}" for x in _lock_wake(rate)),
                     "",
                     "",
                 ],
