@@ -740,8 +740,18 @@ def run() -> str:
     return "\n".join(lines)
 
 
+def _pooled_again(times: int) -> None:
+    """`--pooled N`: the pooled slices alone, N times, one line a rate and run."""
+    for _ in range(times):
+        with tempfile.TemporaryDirectory(prefix="tbbench", dir="/tmp") as d:
+            for row in pooled(d):
+                print(" | ".join(row), flush=True)
+
+
 if __name__ == "__main__":
     if len(sys.argv) == 5 and sys.argv[1] == "--client":
         _client_main(sys.argv[2], sys.argv[3], sys.argv[4])
+    elif len(sys.argv) == 3 and sys.argv[1] == "--pooled":
+        _pooled_again(int(sys.argv[2]))
     else:
         print(run())
