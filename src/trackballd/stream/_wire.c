@@ -314,6 +314,7 @@ usual_publish(PyObject *server, PyObject *pose, PyObject *sup)
 
     int result = -1;
     PyObject *open = NULL, *frame = NULL, *last = NULL, *v;
+    PyObject *held_seq = NULL, *held_target = NULL;
     /* the device: only the one the last publish named (the Python caches a new one) */
     if ((v = PyObject_GetAttr(server, s_dev_id)) == NULL)
         return -1;
@@ -342,7 +343,10 @@ usual_publish(PyObject *server, PyObject *pose, PyObject *sup)
         if (u == 0)
             goto not_usual;
     }
-    /* every client usual: from here on it is publish_pose_now's inline path, in order */
+    /* every client usual: from here on it is publish_pose_now's inline path, in order;
+     * seq and target held (their pose's, read after the writes and _dirty's Python) */
+    held_seq = Py_NewRef(seq);
+    held_target = Py_NewRef(target);
     if ((frame = PyBytes_FromStringAndSize((const char *)b, FRAME_SIZE)) == NULL)
         goto done;
     int any_sup = PyObject_IsTrue(sup);
@@ -412,6 +416,8 @@ not_usual:
     result = 0;
 done:
     Py_XDECREF(frame);
+    Py_XDECREF(held_seq);
+    Py_XDECREF(held_target);
     Py_XDECREF(last);
     Py_XDECREF(open);
     return result;
