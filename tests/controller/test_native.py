@@ -41,10 +41,16 @@ def test_built_where_a_compiler_is():
         pytest.skip(f"no {headers} here: the Python loops run")
     assert NATIVE is not None, "pip install -e . should have built controller/_native.c"
     assert NATIVE.__file__.startswith(str(Path(batch.__file__).parent))
+    from trackballd.controller import pose
+
+    assert pose.new_pose is not pose.py_new_pose
 
 
 def test_environment_forces_python():
-    code = "from trackballd.controller import batch; print(batch._native is None)"
+    code = (
+        "from trackballd.controller import batch, pose; "
+        "print(batch._native is None and pose.new_pose is pose.py_new_pose)"
+    )
     env = {**os.environ, "TRACKBALLD_NATIVE": "0"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "True", out.stderr

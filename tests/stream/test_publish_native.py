@@ -7,9 +7,14 @@ case itself (checked by counting what it hands to the Python) and nothing leaks.
 from __future__ import annotations
 
 import asyncio
+import os
+import shutil
 import socket
+import subprocess
 import sys
+import sysconfig
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -26,6 +31,25 @@ needs_c = pytest.mark.skipif(
 )
 C_METHOD = S.PoseServer.__dict__["publish_pose_now"]
 PY = S.PY_PUBLISH_POSE_NOW
+
+
+def test_built_where_a_compiler_is():
+    if shutil.which(sysconfig.get_config_var("CC").split()[0] or "cc") is None:
+        pytest.skip("no C compiler here: the Python method runs")
+    if not Path(sysconfig.get_paths()["include"], "Python.h").exists():
+        pytest.skip("no Python.h here: the Python method runs")
+    assert S.PUBLISH_IN_C and C_METHOD is not PY
+
+
+def test_environment_forces_the_python_method():
+    code = (
+        "from trackballd.stream import server as S; "
+        "print(not S.PUBLISH_IN_C and S.PoseServer.publish_pose_now is S.PY_PUBLISH_POSE_NOW)"
+    )
+    env = {**os.environ, "TRACKBALLD_NATIVE": "0"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "True", out.stderr
+
 
 # Client states: "usual" takes the frame in a write of its own; each other one sends the
 # pose through offer / write_now (or, "full", fills the socket so that the write is short).

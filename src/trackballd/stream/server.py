@@ -615,7 +615,9 @@ class PoseServer:
 
         Every line here runs once a pose with the caches cold (the thread slept since the
         last one): ~1 us a Python call or a dict probe at 1 kHz on this VM, so it makes
-        as few of either as it can (bench/results/stream.md)."""
+        as few of either as it can (bench/results/stream.md). Where stream/_wire.c is
+        built, the class's method is its C twin, which hands any case but the usual one
+        to this (`_install_publisher`)."""
         with self._lock:
             if self._closed:
                 return
