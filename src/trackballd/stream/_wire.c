@@ -352,7 +352,8 @@ usual_publish(PyObject *server, PyObject *pose, PyObject *sup)
     int any_sup = PyObject_IsTrue(sup);
     for (Py_ssize_t i = 0; i < PyList_GET_SIZE(open); i++) {
         PyObject *c = PyList_GET_ITEM(open, i);
-        int fd = (int)PyLong_AsLong(SLOT(c, client_off[C_FD]));
+        uint64_t u_fd; /* checked above; read again as the Python reads it at its write */
+        int fd = exact_int(SLOT(c, client_off[C_FD]), 0, INT_MAX, &u_fd) < 0 ? -1 : (int)u_fd;
         ssize_t n;
         for (;;) {
             Py_BEGIN_ALLOW_THREADS
