@@ -9,11 +9,7 @@ Whole drags through `feed_batch` against `feed` run with both in test_batch_rim.
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import subprocess
 import sys
-import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +18,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from trackballd.controller import EYE_TARGET, RelativeBatch, batch
+
+from ..nativekit import skip_unless_buildable, without_native
 
 NATIVE = batch._load_native()
 needs_native = pytest.mark.skipif(
@@ -34,11 +32,7 @@ def bits(x: object) -> bytes:
 
 
 def test_built_where_a_compiler_is():
-    headers = Path(sysconfig.get_paths()["include"], "Python.h")
-    if shutil.which(sysconfig.get_config_var("CC").split()[0] or "cc") is None:
-        pytest.skip("no C compiler here: the Python loops run")
-    if not headers.exists():
-        pytest.skip(f"no {headers} here: the Python loops run")
+    skip_unless_buildable("the Python loops")
     assert NATIVE is not None, "pip install -e . should have built controller/_native.c"
     assert NATIVE.__file__.startswith(str(Path(batch.__file__).parent))
     from trackballd.controller import pose
@@ -51,9 +45,7 @@ def test_environment_forces_python():
         "from trackballd.controller import batch, pose; "
         "print(batch._native is None and pose.new_pose is pose.py_new_pose)"
     )
-    env = {**os.environ, "TRACKBALLD_NATIVE": "0"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.stdout.strip() == "True", out.stderr
+    assert without_native(code) == "True"
 
 
 def chunk(dx: list[int], dy: list[int], gain: float) -> batch._Run:

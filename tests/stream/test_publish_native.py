@@ -7,14 +7,9 @@ case itself (checked by counting what it hands to the Python) and nothing leaks.
 from __future__ import annotations
 
 import asyncio
-import os
-import shutil
 import socket
-import subprocess
 import sys
-import sysconfig
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -26,6 +21,8 @@ from trackballd.geometry import Quat, RigTForm
 from trackballd.stream import protocol as P
 from trackballd.stream import server as S
 
+from ..nativekit import skip_unless_buildable, without_native
+
 needs_c = pytest.mark.skipif(
     not S.PUBLISH_IN_C, reason="stream/_wire.c is not built (no C compiler or Python.h)"
 )
@@ -34,10 +31,7 @@ PY = S.PY_PUBLISH_POSE_NOW
 
 
 def test_built_where_a_compiler_is():
-    if shutil.which(sysconfig.get_config_var("CC").split()[0] or "cc") is None:
-        pytest.skip("no C compiler here: the Python method runs")
-    if not Path(sysconfig.get_paths()["include"], "Python.h").exists():
-        pytest.skip("no Python.h here: the Python method runs")
+    skip_unless_buildable("the Python method")
     assert S.PUBLISH_IN_C and C_METHOD is not PY
 
 
@@ -46,9 +40,7 @@ def test_environment_forces_the_python_method():
         "from trackballd.stream import server as S; "
         "print(not S.PUBLISH_IN_C and S.PoseServer.publish_pose_now is S.PY_PUBLISH_POSE_NOW)"
     )
-    env = {**os.environ, "TRACKBALLD_NATIVE": "0"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.stdout.strip() == "True", out.stderr
+    assert without_native(code) == "True"
 
 
 # Client states: "usual" takes the frame in a write of its own; each other one sends the

@@ -7,11 +7,8 @@ from __future__ import annotations
 
 import asyncio
 import math
-import shutil
 import struct
 import sys
-import sysconfig
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +21,8 @@ from trackballd.native import load
 from trackballd.stream import client as client_mod
 from trackballd.stream import protocol as P
 
+from ..nativekit import skip_unless_buildable
+
 WIRE = P._wire
 needs_wire = pytest.mark.skipif(
     WIRE is None, reason="stream/_wire.c is not built (no C compiler or Python.h)"
@@ -32,10 +31,7 @@ PY = P.ClientConnection.lone_pose
 
 
 def test_built_where_a_compiler_is():
-    if shutil.which(sysconfig.get_config_var("CC").split()[0] or "cc") is None:
-        pytest.skip("no C compiler here: the Python decode runs")
-    if not Path(sysconfig.get_paths()["include"], "Python.h").exists():
-        pytest.skip("no Python.h here: the Python decode runs")
+    skip_unless_buildable("the Python decode")
     assert load("trackballd.stream._wire", 2) is not None
     assert P.lone_pose is not PY and client_mod._lone_pose is P.lone_pose
 
