@@ -134,6 +134,12 @@ class Rig:
             x.close()
         self.loop.close()
 
+    def __enter__(self) -> Rig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
 
 def publish(rig: Rig, impl: Any, poses: list[tuple[Any, int]]) -> list[object]:
     """Each pose through `impl`; the outcome per call: None, or its error's type and text."""
@@ -179,17 +185,14 @@ def poses(draw: Any) -> tuple[Any, int]:
     st.booleans(),
 )
 def test_the_c_method_is_the_python_one(states, seq_of_poses, closed, primed):
-    rigs = [Rig(states, primed), Rig(states, primed)]
-    try:
+    with Rig(states, primed) as a, Rig(states, primed) as b:
+        rigs = [a, b]
         for r in rigs:
             r.server._closed = closed
         got = [publish(r, impl, seq_of_poses) for r, impl in zip(rigs, (C_METHOD, PY), strict=True)]
         assert got[0] == got[1]
         assert rigs[0].received() == rigs[1].received()
         assert rigs[0].state() == rigs[1].state()
-    finally:
-        for r in rigs:
-            r.close()
 
 
 @pytest.fixture
@@ -211,8 +214,7 @@ def handed_over() -> Iterator[list[tuple[Any, ...]]]:
 
 @needs_c
 def test_the_usual_case_is_done_in_c(handed_over):
-    rig = Rig(["usual", "usual"], primed=False)
-    try:
+    with Rig(["usual", "usual"], primed=False) as rig:
         first = new_pose(1, 10, "dev-a", 1, RigTForm())
         rig.server.publish_pose_now(first)  # not the last pose's device: the Python's
         assert len(handed_over) == 1
@@ -226,26 +228,20 @@ def test_the_usual_case_is_done_in_c(handed_over):
         assert [c.superseded for c in rig.server._open] == [48, 48]
         assert rig.server.published == 49 and rig.server._last_seq == 49
         assert list(rig.server._last_pose) == [1, 2]  # the newest target last
-    finally:
-        rig.close()
 
 
 @needs_c
 @pytest.mark.parametrize("state", [s for s in STATES if s not in ("usual", "full")])
 def test_any_other_client_goes_to_the_python(handed_over, state):
-    rig = Rig(["usual", state])
-    try:
+    with Rig(["usual", state]) as rig:
         rig.server.publish_pose_now(new_pose(1, 10, "dev-a", 1, RigTForm()))
         assert len(handed_over) == 1
         assert rig.received()[0] == P.encode_pose(1, 10, 0, 1, *RigTForm())  # written
-    finally:
-        rig.close()
 
 
 @needs_c
 def test_a_short_write_leaves_the_tail_for_the_loop(handed_over):
-    rig = Rig(["usual"])
-    try:
+    with Rig(["usual"]) as rig:
         a = rig.socks[0]
         a.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1024)
         with pytest.raises(BlockingIOError):
@@ -256,14 +252,11 @@ def test_a_short_write_leaves_the_tail_for_the_loop(handed_over):
         c = rig.server._open[0]
         assert c.spill == P.encode_pose(2, 20, 0, 1, *RigTForm())  # nothing went out
         assert rig.server._flush_handle is not None  # the loop was asked to send it
-    finally:
-        rig.close()
 
 
 @needs_c
 def test_keywords_and_bad_calls_are_the_pythons():
-    rig = Rig(["usual"])
-    try:
+    with Rig(["usual"]) as rig:
         s = rig.server
         s.publish_pose_now(pose=new_pose(1, 10, "dev-a", 1, RigTForm()), superseded=2)
         assert s._open[0].superseded == 2 and s.published == 1
@@ -273,14 +266,11 @@ def test_keywords_and_bad_calls_are_the_pythons():
             s.publish_pose_now(new_pose(1, 10, "dev-a", 1, RigTForm()), 0, 0)
         with pytest.raises(TypeError):
             C_METHOD(object(), new_pose(1, 10, "dev-a", 1, RigTForm()))
-    finally:
-        rig.close()
 
 
 @needs_c
 def test_the_c_method_leaks_nothing():
-    rig = Rig(["usual"])
-    try:
+    with Rig(["usual"]) as rig:
         s = rig.server
         rbt = RigTForm()
         name = "dev-a"
@@ -294,5 +284,3 @@ def test_the_c_method_leaks_nothing():
             rig.received()
         assert (sys.getrefcount(name), sys.getrefcount(rbt), sys.getrefcount(s)) == refs
         assert len(s._last_pose) == 3
-    finally:
-        rig.close()
